@@ -1,0 +1,7 @@
+# Root of the Hydra composition. DVC composes this same file into params.yaml (`dvc exp run`);
+# `python -m motionfield.config dump-params` regenerates the committed params.yaml.
+# One group per component; presets in experiment/ (tiny is the default) override values across groups.
+defaults:
+  - _self_
+  - run: default
+  - experiment: tiny

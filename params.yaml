@@ -1,0 +1,6 @@
+run:
+  preset: tiny
+  seed: 0
+  experiment: motionfield
+  device: auto
+  num_threads: 0

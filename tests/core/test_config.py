@@ -1,0 +1,49 @@
+from pathlib import Path
+
+import pytest
+import yaml
+
+from motionfield import config as C
+
+
+def test_presets_compose_and_validate():
+    for preset in ("smoke", "tiny", "paper"):
+        cfg = C.load(preset=preset)
+        assert cfg.run.preset == preset
+
+
+def test_committed_params_equal_default_composition(tmp_path):
+    """`dvc repro` uses params.yaml; it must equal what `dvc exp run` composes from conf/."""
+    out = C.dump_params(tmp_path / "params.yaml")
+    assert yaml.safe_load(out.read_text()) == yaml.safe_load(C.PARAMS_FILE.read_text()), (
+        "params.yaml is stale: run `python -m motionfield.config dump-params`")
+
+
+def test_params_yaml_is_a_valid_config():
+    cfg = C.validate(yaml.safe_load(C.PARAMS_FILE.read_text()))
+    assert cfg.run.preset == "tiny"
+
+
+@pytest.mark.parametrize("override, needle", [
+    ("+run.nonsense=1", "run.nonsense"),
+    ("+nonsense=1", "nonsense"),
+    ("run.seed=-1", "run.seed=-1"),
+    ("run.seed=abc", "run.seed"),
+    ("run.device=tpu", "run.device='tpu'"),
+])
+def test_bad_values_fail_with_one_line_naming_the_key(override, needle):
+    with pytest.raises(C.ConfigError) as e:
+        C.load([override], preset="smoke")
+    msg = str(e.value)
+    assert needle in msg and "\n" not in msg
+
+
+def test_roundtrip_dict():
+    cfg = C.load(preset="smoke")
+    assert C.from_dict(C.to_dict(cfg)) == cfg
+
+
+def test_every_group_has_a_default_yaml():
+    conf = Path(C.CONF_DIR)
+    for name in C.groups():
+        assert (conf / name / "default.yaml").exists(), f"conf/{name}/default.yaml missing"

@@ -1,8 +1,9 @@
 """RGB frame storage: H.264 mp4 (lossy, small) or a folder of PNG frames (lossless).
 
 mp4 is written with libx264 through imageio-ffmpeg, ``-threads 1`` and bit-exact flags so the same frames give
-the same bytes on every machine with the same ffmpeg build. 4:2:0 chroma needs even sizes; odd sizes fall back
-to 4:4:4 (recorded by ffmpeg in the stream, readers need nothing extra).
+the same bytes on every machine with the same ffmpeg build. Chroma is kept at full resolution (4:4:4) by
+default: on fine colour texture 4:2:0 roughly doubles the RGB error for ~10% less size, and these files are
+data, not previews. 4:2:0 (``pix_fmt="yuv420p"``) needs even sizes; odd sizes fall back to 4:4:4.
 """
 from __future__ import annotations
 
@@ -17,17 +18,21 @@ PNG_PATTERN = "{:06d}.png"
 
 
 def write_rgb_mp4(path: str | os.PathLike, rgb: np.ndarray, fps: float, crf: int = 18,
-                  preset: str = "medium") -> None:
+                  preset: str = "medium", pix_fmt: str = "yuv444p") -> None:
     """Encode ``T,H,W,3`` uint8 RGB frames to an H.264 mp4 at ``path`` (not atomic by itself).
 
     Args:
         crf: x264 constant rate factor (0 = lossless luma, 18 = visually lossless, 23 = x264 default).
         preset: x264 speed/size preset.
+        pix_fmt: ``yuv444p`` (full chroma) or ``yuv420p`` (smaller, what cameras and players use).
     """
     import imageio_ffmpeg
 
     t, h, w, _ = rgb.shape
-    pix_fmt = "yuv420p" if (h % 2 == 0 and w % 2 == 0) else "yuv444p"
+    if pix_fmt not in ("yuv444p", "yuv420p"):
+        raise ValueError(f"pix_fmt={pix_fmt!r}: must be yuv444p or yuv420p")
+    if h % 2 or w % 2:
+        pix_fmt = "yuv444p"
     gen = imageio_ffmpeg.write_frames(
         str(path), (w, h), fps=float(fps), codec="libx264", quality=None, pix_fmt_in="rgb24",
         pix_fmt_out=pix_fmt, macro_block_size=1, ffmpeg_log_level="error",

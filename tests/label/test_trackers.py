@@ -1,0 +1,143 @@
+"""Trackers: sub-pixel accuracy, forward-backward / photometric rejection, optional backends' clear errors."""
+from __future__ import annotations
+
+import sys
+import types
+
+import numpy as np
+import pytest
+
+from motionfield.config import ConfigError
+from motionfield.label.optional import MissingBackendError
+from motionfield.label.trackers import TRACKERS, CoTrackerConfig, Tracker, TrackerConfig, build_tracker
+from tests.label.synth import shift_image, texture, to_u8
+
+SHIFT = np.array([1.3, -0.6])
+
+
+def grid_points(h: int, w: int, border: int, step: int) -> np.ndarray:
+    vs, us = np.mgrid[border:h - border:step, border:w - border:step]
+    return np.stack([us.ravel(), vs.ravel()], axis=1).astype(np.float32)
+
+
+@pytest.fixture(scope="module")
+def translated_pair() -> np.ndarray:
+    img = texture(96, 128, np.random.default_rng(0))
+    return np.stack([to_u8(img), to_u8(shift_image(img, *SHIFT))])
+
+
+@pytest.mark.parametrize("name", ["lk", "dis"])
+def test_recovers_subpixel_translation(translated_pair, name):
+    tracker = build_tracker(TrackerConfig(name=name))
+    pts = grid_points(96, 128, 16, 4)
+    tr = tracker.track(translated_pair, pts)
+    assert tr.valid.mean() > 0.98
+    err = np.linalg.norm(tr.points1 - pts - SHIFT, axis=1)[tr.valid]
+    assert err.max() < 0.3, (name, np.percentile(err, [50, 90, 100]))
+    np.testing.assert_array_equal(tr.points0, pts)
+
+
+@pytest.mark.parametrize("name", ["lk", "dis"])
+def test_rejects_occluded_points(name):
+    rng = np.random.default_rng(1)
+    h, w = 192, 256
+    img, occluder = texture(h, w, rng), texture(h, w, rng, tint=(0.9, 0.5, 0.3))
+    moved = shift_image(img, *SHIFT)
+    moved[60:110, 120:180] = occluder[60:110, 120:180]  # something new covers this region in frame 1
+    frames = np.stack([to_u8(img), to_u8(moved)])
+    pts = grid_points(h, w, 8, 4)
+    u, v = pts[:, 0], pts[:, 1]
+    occluded = (u >= 124) & (u < 176) & (v >= 64) & (v < 106)
+    far = ~((u >= 100) & (u < 200) & (v >= 40) & (v < 130))
+    tr = build_tracker(TrackerConfig(name=name)).track(frames, pts)
+    assert 1 - tr.valid[occluded].mean() > 0.95
+    assert tr.valid[far].mean() > 0.9
+
+
+def test_forward_backward_check_alone_catches_lk_occlusion():
+    rng = np.random.default_rng(2)
+    img, occluder = texture(96, 128, rng), texture(96, 128, rng, tint=(0.9, 0.5, 0.3))
+    moved = shift_image(img, *SHIFT)
+    moved[30:70, 60:110] = occluder[30:70, 60:110]
+    pts = grid_points(96, 128, 8, 3)
+    occluded = (pts[:, 0] >= 66) & (pts[:, 0] < 104) & (pts[:, 1] >= 36) & (pts[:, 1] < 64)
+    tr = build_tracker(TrackerConfig(name="lk", max_patch_error=0.0)).track(
+        np.stack([to_u8(img), to_u8(moved)]), pts)
+    assert 1 - tr.valid[occluded].mean() > 0.95
+    assert np.all(tr.fb_error[occluded & ~tr.valid] > 1.0)
+
+
+def test_points_leaving_the_image_are_invalid(translated_pair):
+    pts = np.array([[127.0, 50.0], [50.0, 0.0], [60.0, 40.0]], np.float32)
+    tr = build_tracker(TrackerConfig(name="lk", fb_threshold_px=0.0)).track(translated_pair, pts)
+    assert tr.valid.tolist() == [False, False, True]
+
+
+def test_empty_points_and_bad_frames(translated_pair):
+    tracker = build_tracker(TrackerConfig())
+    tr = tracker.track(translated_pair, np.zeros((0, 2)))
+    assert len(tr) == 0 and tr.points1.shape == (0, 2)
+    with pytest.raises(ValueError, match="S,H,W,3 uint8"):
+        tracker.track(translated_pair[:1], np.zeros((1, 2)))
+
+
+def test_unknown_tracker_fails_in_one_line():
+    with pytest.raises(ConfigError, match=r"tracker.name='raft': must be one of \['cotracker', 'dis', 'lk'\]"):
+        TrackerConfig(name="raft")
+
+
+def test_cotracker_without_package_or_checkpoint(tmp_path, monkeypatch):
+    monkeypatch.setitem(sys.modules, "cotracker", None)  # import fails as if not installed
+    with pytest.raises(MissingBackendError, match="tracker 'cotracker': cannot import 'cotracker.predictor'.*pip"):
+        build_tracker(TrackerConfig(name="cotracker"))
+    _install_fake_cotracker(monkeypatch)
+    with pytest.raises(MissingBackendError, match="no checkpoint given; set tracker.cotracker.checkpoint"):
+        build_tracker(TrackerConfig(name="cotracker"))
+    with pytest.raises(MissingBackendError, match="nothing.pth not found"):
+        build_tracker(TrackerConfig(name="cotracker",
+                                    cotracker=CoTrackerConfig(checkpoint=str(tmp_path / "nothing.pth"))))
+
+
+def _install_fake_cotracker(monkeypatch) -> None:
+    """A stand-in with CoTrackerPredictor's interface: moves every query by SHIFT, hides queries with u > 100."""
+    import torch
+
+    class FakePredictor(torch.nn.Module):
+        def __init__(self, checkpoint, offline, window_len):
+            super().__init__()
+            assert offline and window_len == 60 and checkpoint.endswith("ckpt.pth")
+
+        def forward(self, video, queries):
+            b, s = video.shape[:2]
+            assert video.shape[2] == 3 and queries.shape[-1] == 3 and (queries[..., 0] == 0).all()
+            uv = queries[..., 1:]
+            # forward clips move points by +SHIFT, reversed clips (first frame darker in this test) by -SHIFT
+            sign = 1.0 if video[0, 0].mean() < video[0, -1].mean() else -1.0
+            tracks = torch.stack([uv + sign * torch.tensor(SHIFT, dtype=uv.dtype) * k / (s - 1) for k in range(s)], 1)
+            vis = (uv[..., 0] <= 100)[:, None].expand(b, s, -1)
+            return tracks, vis
+
+    pkg = types.ModuleType("cotracker")
+    mod = types.ModuleType("cotracker.predictor")
+    mod.CoTrackerPredictor = FakePredictor
+    pkg.predictor = mod
+    monkeypatch.setitem(sys.modules, "cotracker", pkg)
+    monkeypatch.setitem(sys.modules, "cotracker.predictor", mod)
+
+
+def test_cotracker_glue_with_a_stand_in_model(tmp_path, monkeypatch):
+    _install_fake_cotracker(monkeypatch)
+    (tmp_path / "ckpt.pth").write_bytes(b"")
+    tracker = build_tracker(TrackerConfig(name="cotracker", max_patch_error=0.0,
+                                          cotracker=CoTrackerConfig(checkpoint=str(tmp_path / "ckpt.pth"))))
+    frames = np.stack([np.full((40, 120, 3), 10 * k, np.uint8) for k in range(3)])
+    pts = np.array([[20.0, 10.0], [110.0, 20.0]], np.float32)
+    tr = tracker.track(frames, pts)
+    np.testing.assert_allclose(tr.points1, pts + SHIFT, atol=1e-6)
+    assert tr.valid.tolist() == [True, False]
+    np.testing.assert_allclose(tr.fb_error[0], 0.0, atol=1e-5)
+
+
+def test_every_registered_tracker_is_a_tracker():
+    assert TRACKERS.names() == ["cotracker", "dis", "lk"]
+    assert all(issubclass(TRACKERS.get(n), Tracker) for n in TRACKERS.names())

@@ -4,4 +4,14 @@
 defaults:
   - _self_
   - run: default
+  - simgen: default
+  - sim: default
+  - demos: default
+  - waving: default
+  - estimator: default
+  - label: default
+  - eval_estimator: default
+  - policy: default
+  - evaluate: default
+  - report: default
   - experiment: tiny

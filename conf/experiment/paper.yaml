@@ -2,3 +2,66 @@
 # Preset "paper": the paper's settings (appendix A), sized for GPUs.
 run:
   preset: paper
+simgen:                   # paper sec. 3.2: 8M samples at 256x256 (~3 TB compressed; shard it over machines)
+  height: 256
+  width: 256
+  num_train: 8000000
+  num_val: 20000
+  num_test: 20000
+  samples_per_shard: 128
+  workers: 0
+estimator:                # appendix A: 48 base channels, AdamW lr 5e-5, weight decay 0.1, batch 48 per GPU
+  f_ref: 800.0            # ~ median crop focal length at 256x256
+  model:
+    base_channels: 48
+  norm:
+    flow_scaling: pixels  # the paper's pixel-flow input (inverse focal lengths from the intrinsics map)
+    flow_px_unit: 1.0     # 4x the pixels of the 64x64 tiny preset
+  optim:
+    lr: 5.0e-05
+    weight_decay: 0.1
+    warmup_steps: 1000
+    ema_decay: 0.9999
+  train:
+    epochs: 10
+    batch_size: 48
+    val_batch_size: 96
+    num_workers: 8
+    checkpoint_every_steps: 2000
+    log_every_steps: 50
+label:                    # paper sec. 4: SAM2 + CoTracker3 need local checkpoints (label.segmenter.sam2.checkpoint,
+  workers: 0              # label.tracker.cotracker.checkpoint); the defaults keep sim masks + LK so it runs as-is
+  labeler:
+    estimator:
+      batch_size: 64
+eval_estimator:
+  synthetic:
+    batch_size: 128
+  robustness:
+    std_mm: [0.0, 1.0, 2.0, 5.0, 10.0, 20.0, 40.0]
+  ablation:
+    epochs: 1             # each ablation model sees 8M samples once
+evaluate:                 # paper Figure 6 right / Table 2 report rates over tens of trials per task
+  episodes: 20
+  max_steps_factor: 2.0
+  video:
+    episodes: 3
+sim:                      # D435 at 640x480, 30 Hz (paper sec. 5); demos 3-5 s at the demonstrator's own speed
+  fps: 30.0
+  msaa_samples: 4
+  round_slices: 28
+  camera:
+    width: 640
+    height: 480
+  hand:
+    speed: 1.0
+demos:                    # paper Table 4
+  num_demos: {rotate: 80, track: 80, push: 80, wrench: 80, insert: 125}
+  max_retries: 50
+waving:                   # paper sec. 5.1: diverse objects and motions
+  num_videos: 60
+  duration_s: 5.0
+  augment:                # Table 3 as written: mask iterations on every sample, wrong depth in frame 0 only
+    depth_mask_iter:
+      prob: 1.0
+      p_persistent: 0.0

@@ -2,3 +2,37 @@
 # Preset "tiny": the default; the whole DAG in ~20 minutes on a 2-core CPU.
 run:
   preset: tiny
+simgen:                   # = conf/simgen/default.yaml (~40 s on one core, ~140 MB)
+  height: 64
+  width: 64
+  num_train: 4096
+  num_val: 512
+  num_test: 512
+estimator:                # = conf/estimator/default.yaml (DESIGN sec. 11: ~2M parameters, a few minutes on CPU)
+  model:
+    base_channels: 16
+  optim:
+    lr: 0.003
+  train:
+    epochs: 6
+    batch_size: 16
+label:                    # = conf/label/default.yaml: every frame pair, sim masks, LK tracks
+  stride: 1
+eval_estimator:           # = conf/eval_estimator/default.yaml: the whole test split and waving set
+  ablation:
+    epochs: 3
+evaluate:                 # = conf/evaluate/default.yaml: 5 held-out episodes per task x method
+  episodes: 5
+  max_steps_factor: 1.5
+sim:                      # = conf/sim/default.yaml: 160x120 at 15 fps; demos ~3-4 s
+  fps: 15.0
+  camera:
+    width: 160
+    height: 120
+  hand:
+    speed: 1.25
+demos:                    # = conf/demos/default.yaml: 6 human demos per task
+  num_demos: {rotate: 6, track: 6, push: 6, wrench: 6, insert: 6}
+waving:                   # = conf/waving/default.yaml: 8 videos of 3 s
+  num_videos: 8
+  duration_s: 3.0

@@ -30,6 +30,13 @@ PARAMS_FILE = REPO_ROOT / "params.yaml"
 # Modules that register a config group (imported lazily by ``schema()``); one line per component.
 _COMPONENT_MODULES: tuple[str, ...] = (
     "motionfield.config.common",
+    "motionfield.simgen.config",
+    "motionfield.sim.config",
+    "motionfield.estimator.config",
+    "motionfield.label.config",
+    "motionfield.evaluation.estimator_config",
+    "motionfield.policy.config",
+    "motionfield.evaluation.config",
 )
 
 _GROUPS: dict[str, type] = {}

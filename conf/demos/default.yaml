@@ -1,0 +1,13 @@
+# Stage record_demos (src/motionfield/sim/config.py: DemosConfig). One DVC stage per task: the matrix sets
+# demos.task. Videos: <out_dir>/<task>/<task>_<index>/ + manifest.json.
+task: rotate
+num_demos:
+  rotate: 6
+  track: 6
+  push: 6
+  wrench: 6
+  insert: 6
+out_dir: data/demos
+max_retries: 10
+rgb_codec: mp4
+log_videos: 1

@@ -1,0 +1,84 @@
+# Group `eval_estimator` (motionfield.evaluation.estimator_config.EvalEstimatorConfig): the estimator vs the
+# direct method (synthetic test split, waving set in the gripper frame, robustness to depth noise, intrinsics-map
+# ablation). Every field, at the tiny preset's values. Translation MSE is in mm^2 (mean squared error norm).
+checkpoint: models/estimator/best.pt
+simgen_dir: data/simgen
+waving_dir: data/waving
+metrics_file: metrics/estimator.json
+plots_dir: metrics/estimator_plots
+fit:
+  iters: 256
+  threshold_m: 0.005
+  min_points: 10
+synthetic:
+  enabled: true
+  split: test
+  max_samples: 0
+  batch_size: 64
+waving:
+  enabled: true
+  stride: 1
+  frame_step: 1
+  max_videos: 0
+  max_frames: 0
+  object: object
+  frame: gripper
+  min_mask_pixels: 20
+  tracker:
+    name: lk
+    fb_threshold_px: 1.0
+    max_patch_error: 20.0
+    lk:
+      win_size: 15
+      max_level: 2
+      iterations: 30
+      eps: 0.01
+      min_eig_threshold: 0.0001
+    dis:
+      preset: medium
+      finest_scale: -1
+      variational_refinement_iterations: -1
+    cotracker:
+      checkpoint: ''
+      window_len: 60
+      device: auto
+  sampling:
+    min_points: 400
+    fraction: 0.005
+    erode: 1
+    dense: true
+robustness:
+  std_mm:
+  - 0.0
+  - 2.0
+  - 5.0
+  - 10.0
+  - 20.0
+  max_frames: 0
+ablation:
+  variants:
+  - full
+  - coords
+  - inv_focal
+  - none
+  models_dir: models/estimator_ablation
+  checkpoint: best.pt
+  epochs: 3
+figures:
+  video: 0
+  max_frames: 45
+  arrow_step_px: 6
+  arrow_gain: 4.0
+  upscale: 2
+estimator:
+  checkpoint: models/estimator/best.pt
+  resolution: 0
+  crop_margin: 0.15
+  min_crop_px: 16
+  max_abs_dz: 0.1
+  dense: true
+  device: auto
+  batch_size: 32
+direct:
+  max_abs_dz: 0.1
+  dense: true

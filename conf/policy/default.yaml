@@ -1,0 +1,74 @@
+# Phase II motion-field policy (src/motionfield/policy/config.py; every field documented there).
+# Defaults = the tiny preset. One training = (task, labeler, head, variant); DVC's matrix sets the first four.
+task: rotate
+labeler: estimator              # estimator (ours) | direct | oracle
+head: diffusion                 # gaussian | diffusion
+variant: full                   # full | a key of `variants`
+variants:                       # the paper's ablations (sec. 5.2): dotted overrides of this group
+  no_masked_noise:
+  - diffusion.masked_noise=false
+  no_mask_aug:
+  - augment.mask=false
+labels_dir: data/labels         # reads <labels_dir>/<task>/<labeler>/
+out_dir: models/policy          # writes <out_dir>/<task>/<labeler>/<head>[-<variant>]/{policy.pt,metrics.json}
+resume_dir: models/policy_resume
+height: 48                      # policy input resolution (multiples of 16 with 5 U-Net levels)
+width: 64
+view: crop                      # crop (box around object + target; K carries the crop) | full (whole image)
+crop_margin: 0.15
+crop_min_px: 16
+intrinsics_map: full            # full | coords | inv_focal | none
+model:                          # estimator.unet.UNet (appendix A: 48 base channels, 5 levels, dual head)
+  base_channels: 8
+  channel_mults: [1, 2, 4, 8, 8]
+  separate_up_blocks: 2
+  group_size: 8
+diffusion:                      # appendix A: DDIM, 100 train steps, squaredcos_cap_v2, 12 steps, no clipping
+  train_steps: 100
+  inference_steps: 12
+  beta_schedule: squaredcos_cap_v2
+  prediction: sample            # sample (x0, the paper's regression loss) | epsilon
+  timestep_spacing: trailing
+  masked_noise: true
+  clip_sample: false
+augment:                        # random object masking + brightness / hue; no random shift
+  mask: true
+  mask_prob: 0.5
+  occluders: [1, 3]
+  occluder_size: [0.1, 0.35]
+  max_drop_frac: 0.4
+  target_mask_prob: 0.2
+  edge_prob: 0.3
+  brightness: 0.2
+  hue_deg: 8.0
+norm:
+  min_depth_scale_m: 0.005
+  min_motion_scale_m: 0.0005
+  min_abs_depth_scale_m: 0.05
+  clip: 20.0
+loss:
+  alpha: 3.0
+  huber_delta: 1.0
+optim:                          # paper: lr 1e-4, wd 0.01, batch 48, 1000 epochs (see experiment/paper.yaml)
+  lr: 0.002
+  weight_decay: 0.01
+  betas: [0.9, 0.999]
+  batch_size: 16
+  steps: 150
+  epochs: 0.0
+  warmup_steps: 15
+  schedule: cosine
+  min_lr_ratio: 0.05
+  grad_clip: 1.0
+  ema_decay: 0.99
+train:
+  val_fraction: 0.2
+  val_max_frames: 64
+  val_batch_size: 32
+  val_every_steps: 0
+  min_valid_pixels: 8
+  checkpoint_every_steps: 50
+  log_every_steps: 10
+  figures: 4
+  resume: true
+  amp: true

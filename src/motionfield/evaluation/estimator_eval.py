@@ -1,0 +1,367 @@
+"""Stage ``eval_estimator``: the learned estimator against the direct method (paper sec. 5.1, Figure 6).
+
+Measures
+- synthetic test split (unseen families, fresh draws of the estimator's noise model): depth MAE / RMSE and motion
+  EPE (mm) on the object mask; the direct method lifts the same noisy observation (noisy depth0, noisy depth1 =
+  depth0 + dz, noisy pixel flow) with General Flow's filters and is scored on the pixels it defines;
+- waving set (robot gripper waving objects, the simulator's realistic sensor, a real tracker on the rendered
+  RGB, the simulator's masks): per frame pair t -> t + stride, RANSAC + Kabsch on each method's motion field,
+  errors in the gripper frame: translation squared error (mm^2; its mean is the "translation MSE") and rotation
+  ``||R - R_gt||_F``, mean and median, per object; both methods see the very same tracks;
+- robustness: Gaussian depth noise of increasing std added to the waving depth (then lifted into dz), both methods;
+- intrinsics-map ablation: the same measures for estimators trained with each ``estimator.intrinsics_map``.
+
+Outputs: ``eval_estimator.metrics_file`` (DVC metrics), ``eval_estimator.plots_dir`` (CSV tables + PNG figures,
+DVC plots), the same figures, a direct-vs-estimator picture and mp4 in MLflow.
+"""
+from __future__ import annotations
+
+import dataclasses
+import logging
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any, Callable, Sequence
+
+import numpy as np
+
+from motionfield.evaluation.estimator_config import EvalEstimatorConfig, FitConfig, WavingEvalConfig
+from motionfield.geometry import (GeometryError, conjugate, invert, pixel_grid, ransac_kabsch, rotation_error_fro,
+                                  unproject)
+from motionfield.label.estimator_labeler import EstimatorLabeler
+from motionfield.label.labelers import DirectLabeler, Labeler, MotionFieldLabel, gt_object_motion
+from motionfield.label.pipeline import frame_pairs, label_pairs
+from motionfield.label.sampling import sample_object_points
+from motionfield.label.trackers import Tracker, Tracks, build_tracker
+from motionfield.video import find_videos, load_video
+from motionfield.video.types import Video
+
+log = logging.getLogger(__name__)
+METHODS = ("direct", "estimator")
+
+
+# ------------------------------------------------------------------------------------------------ helpers
+def error_stats(err: np.ndarray, prefix: str, scale: float = 1000.0) -> dict[str, float]:
+    """``{prefix}_mean, _median, _rmse`` of absolute errors ``err`` (metres) in mm (``scale``)."""
+    e = np.asarray(err, np.float64) * scale
+    if e.size == 0:
+        return {f"{prefix}_mean": float("nan"), f"{prefix}_median": float("nan"), f"{prefix}_rmse": float("nan")}
+    return {f"{prefix}_mean": float(e.mean()), f"{prefix}_median": float(np.median(e)),
+            f"{prefix}_rmse": float(np.sqrt(np.mean(e ** 2)))}
+
+
+def direct_lift(depth: np.ndarray, flow: np.ndarray, valid: np.ndarray, K: np.ndarray, max_abs_dz: float
+                ) -> tuple[np.ndarray, np.ndarray]:
+    """The direct method on a rasterised observation of one sample.
+
+    Args:
+        depth: ``H,W`` noisy depth0 (m, 0 = hole). flow: ``3,H,W`` (du px, dv px, dz m), dz = noisy depth1 - depth0.
+        valid: ``H,W`` bool tracks. K: ``3,3``. max_abs_dz: General Flow's ``|dz|`` filter (m).
+
+    Returns:
+        motion ``3,H,W`` (m) = unproject(u + du, v + dv, depth + dz) - unproject(u, v, depth), and the ``H,W``
+        bool pixels where it is defined (track valid, both depths > 0, ``|dz| <= max_abs_dz``).
+    """
+    h, w = depth.shape
+    z1 = depth + flow[2]
+    ok = valid & (depth > 0) & (z1 > 0) & (np.abs(flow[2]) <= max_abs_dz)
+    uv = pixel_grid(h, w)
+    P0 = unproject(uv, depth.astype(np.float64), K)
+    P1 = unproject(uv + np.moveaxis(flow[:2], 0, -1), z1.astype(np.float64), K)
+    motion = np.where(ok[..., None], P1 - P0, 0.0)
+    return np.moveaxis(motion, -1, 0).astype(np.float32), ok
+
+
+# ---------------------------------------------------------------------------------------- synthetic split
+def synthetic_eval(model: Any, source: Sequence[dict], seed: int, batch_size: int, max_abs_dz: float,
+                   progress: Callable = lambda it, **kw: it) -> dict[str, dict[str, float]]:
+    """Depth / motion errors (mm) of the estimator and the direct method on ``source`` samples with fresh noise
+    drawn from the estimator's own noise model (``EstimatorDataset`` stream ``test``)."""
+    from motionfield.estimator.data import EstimatorDataset
+
+    ds = EstimatorDataset(source, model.cfg, seed, stream="test", fixed_epoch=0)
+    acc = {k: [] for k in ("est_depth", "est_motion", "dir_depth", "dir_motion", "est_on_dir_motion")}
+    cover = {"mask": 0, "dir_depth": 0, "dir_motion": 0}
+    for s in progress(range(0, len(ds), batch_size), desc="synthetic", total=-(-len(ds) // batch_size)):
+        items = [ds[i] for i in range(s, min(s + batch_size, len(ds)))]
+        st = {k: np.stack([it[k] for it in items]) for k in ("depth", "flow", "mask", "valid", "K", "gt_depth",
+                                                            "gt_motion")}
+        fd, fm = model.predict_batch(st["depth"], st["flow"], st["mask"], st["K"], st["valid"])
+        for i in range(len(items)):
+            m = st["mask"][i]
+            gd, gm = st["gt_depth"][i], st["gt_motion"][i]
+            acc["est_depth"].append(np.abs(fd[i] - gd)[m])
+            acc["est_motion"].append(np.linalg.norm(fm[i] - gm, axis=0)[m])
+            dd = m & (st["depth"][i] > 0)
+            acc["dir_depth"].append(np.abs(st["depth"][i] - gd)[dd])
+            mo, ok = direct_lift(st["depth"][i], st["flow"][i], st["valid"][i] & m, st["K"][i], max_abs_dz)
+            acc["dir_motion"].append(np.linalg.norm(mo - gm, axis=0)[ok])
+            acc["est_on_dir_motion"].append(np.linalg.norm(fm[i] - gm, axis=0)[ok])
+            cover["mask"] += int(m.sum())
+            cover["dir_depth"] += int(dd.sum())
+            cover["dir_motion"] += int(ok.sum())
+    cat = {k: np.concatenate(v) if v else np.zeros(0) for k, v in acc.items()}
+    est = {**error_stats(cat["est_depth"], "depth_mm"), **error_stats(cat["est_motion"], "motion_epe_mm"),
+           **{f"{k}_on_direct_pixels": v for k, v in error_stats(cat["est_on_dir_motion"], "motion_epe_mm").items()},
+           "depth_coverage": 1.0, "motion_coverage": 1.0}
+    n = max(cover["mask"], 1)
+    dire = {**error_stats(cat["dir_depth"], "depth_mm"), **error_stats(cat["dir_motion"], "motion_epe_mm"),
+            "depth_coverage": cover["dir_depth"] / n, "motion_coverage": cover["dir_motion"] / n}
+    return {"estimator": est, "direct": dire, "samples": {"count": float(len(ds))}}
+
+
+# ---------------------------------------------------------------------------------------------- waving set
+@dataclass
+class WavingPair:
+    """One evaluated frame pair with its tracks (shared by every method)."""
+
+    video: int
+    t: int
+    t2: int
+    mask: np.ndarray
+    tracks: Tracks
+
+
+@dataclass
+class WavingVideo:
+    video: Video
+    object_name: str
+    pairs: list[WavingPair]
+
+
+def object_name(video: Video) -> str:
+    """The waved object's name for per-object tables (``meta`` ``object_family`` / ``object`` / ``shape``, else
+    the video name)."""
+    for k in ("object_family", "object", "object_name", "shape"):
+        v = video.meta.get(k)
+        if isinstance(v, str) and v:
+            return v
+        if isinstance(v, dict) and isinstance(v.get("name", v.get("shape")), str):
+            return v.get("name", v.get("shape"))
+    return video.name
+
+
+def load_waving(root: Path, wc: WavingEvalConfig, tracker: Tracker, seed: int,
+                progress: Callable = lambda it, **kw: it) -> list[WavingVideo]:
+    """Read the waving videos, choose their frame pairs and track each pair once (dense eroded-mask points)."""
+    paths = find_videos(root)
+    if not paths:
+        raise FileNotFoundError(f"{root}: no waving videos (run `dvc repro record_waving`)")
+    if wc.max_videos:
+        paths = paths[:wc.max_videos]
+    out = []
+    for vi, p in enumerate(progress(paths, desc="waving: track", total=len(paths))):
+        v = load_video(p)
+        if wc.object not in v.masks or wc.object not in v.poses:
+            raise ValueError(f"{p}: a waving video needs the mask and ground-truth pose of {wc.object!r} "
+                             f"(masks {sorted(v.masks)}, poses {sorted(v.poses)})")
+        m = v.masks[wc.object]
+        frames, _ = frame_pairs(m, wc.stride, wc.frame_step, wc.max_frames, wc.min_mask_pixels)
+        rng = np.random.default_rng([seed, vi])
+        pairs = [WavingPair(vi, t, t + wc.stride, m[t],
+                            tracker.track(v.rgb[t:t + wc.stride + 1], sample_object_points(m[t], rng, wc.sampling)))
+                 for t in frames]
+        out.append(WavingVideo(video=v, object_name=object_name(v), pairs=pairs))
+    return out
+
+
+def frame_pose(video: Video, frame: str, obj: str, t: int) -> np.ndarray:
+    """``T_cf`` (4,4): pose in the camera frame of the frame errors are expressed in at time t."""
+    name = frame if frame in video.poses else obj
+    return np.asarray(video.poses[name][t], np.float64)
+
+
+def fit_motion(label: MotionFieldLabel, K: np.ndarray, fc: FitConfig, seed: int) -> np.ndarray | None:
+    """Rigid motion (4,4, camera frame, maps points at t to t2) fitted to a motion field; None if too few points."""
+    vs, us = np.nonzero(label.valid & (label.field[0] > 0))
+    if vs.size < fc.min_points:
+        return None
+    uv = np.stack([us, vs], 1).astype(np.float64)
+    P0 = unproject(uv, label.field[0, vs, us].astype(np.float64), K)
+    P1 = P0 + label.field[1:, vs, us].T.astype(np.float64)
+    try:
+        return ransac_kabsch(P0, P1, iters=fc.iters, threshold=fc.threshold_m, rng=seed).T
+    except GeometryError:
+        return None
+
+
+def pair_errors(T_fit: np.ndarray | None, T_gt: np.ndarray, T_cf: np.ndarray) -> tuple[float, float]:
+    """(translation squared error mm^2, rotation ||R - R_gt||_F) in frame f; a failed fit counts as identity."""
+    T = np.eye(4) if T_fit is None else T_fit
+    to_f = invert(T_cf)
+    A, B = conjugate(to_f, T), conjugate(to_f, T_gt)
+    dt = (A[:3, 3] - B[:3, 3]) * 1000.0
+    return float(dt @ dt), float(rotation_error_fro(A, B))
+
+
+def noisy_video(video: Video, std_m: float, rng: np.random.Generator) -> Video:
+    """The video with Gaussian noise of ``std_m`` added to every measured depth pixel (holes stay holes)."""
+    if std_m <= 0:
+        return video
+    d = video.depth.astype(np.float32)
+    noisy = d + rng.normal(0.0, std_m, d.shape).astype(np.float32)
+    noisy = np.where((d > 0) & (noisy > 0), noisy, 0.0).astype(np.float32)
+    return dataclasses.replace(video, depth=noisy)
+
+
+def waving_records(labeler: Labeler, waving: list[WavingVideo], wc: WavingEvalConfig, fc: FitConfig, seed: int,
+                   std_m: float = 0.0, max_frames: int = 0, keep_labels: int = -1
+                   ) -> tuple[list[dict[str, Any]], dict[int, list[MotionFieldLabel]]]:
+    """Per-pair SE(3) errors of one labeler on the waving set (optionally with added depth noise).
+
+    Returns the records (video, object, t, trans_sq_mm2, rot_fro, fit_ok, points) and, for video index
+    ``keep_labels``, the labels themselves (for pictures).
+    """
+    records, kept = [], {}
+    for wv in waving:
+        pairs = wv.pairs[:max_frames] if max_frames else wv.pairs
+        if not pairs:
+            continue
+        v = noisy_video(wv.video, std_m, np.random.default_rng([seed, 7, pairs[0].video, int(round(std_m * 1e6))]))
+        labels = label_pairs(labeler, v, [(p.t, p.t2, p.mask, p.tracks) for p in pairs], wc.object)
+        if pairs[0].video == keep_labels:
+            kept[keep_labels] = labels
+        for p, lab in zip(pairs, labels):
+            T_fit = fit_motion(lab, v.K, fc, seed)
+            T_gt = gt_object_motion(v, wc.object, p.t, p.t2)
+            tse, rot = pair_errors(T_fit, T_gt, frame_pose(v, wc.frame, wc.object, p.t))
+            records.append({"video": v.name, "object": wv.object_name, "t": p.t, "trans_sq_mm2": tse,
+                            "rot_fro": rot, "fit_ok": T_fit is not None,
+                            "points": int(np.count_nonzero(lab.valid))})
+    return records, kept
+
+
+def summarize(records: list[dict[str, Any]]) -> dict[str, Any]:
+    """Mean / median translation MSE (mm^2) and rotation error over pairs, overall and per object."""
+    def stats(rs: list[dict[str, Any]]) -> dict[str, float]:
+        t = np.array([r["trans_sq_mm2"] for r in rs])
+        r_ = np.array([r["rot_fro"] for r in rs])
+        return {"translation_mse": float(t.mean()), "translation_mse_median": float(np.median(t)),
+                "translation_rmse_mm": float(np.sqrt(t.mean())), "rotation_fro": float(r_.mean()),
+                "rotation_fro_median": float(np.median(r_)), "pairs": float(len(rs)),
+                "fit_failures": float(sum(not x["fit_ok"] for x in rs)),
+                "mean_points": float(np.mean([x["points"] for x in rs]))}
+
+    if not records:
+        raise ValueError("waving evaluation: no frame pair was evaluated (empty videos or masks too small)")
+    out: dict[str, Any] = stats(records)
+    objs = sorted({r["object"] for r in records})
+    out["per_object"] = {o: stats([r for r in records if r["object"] == o]) for o in objs}
+    return out
+
+
+def reduction(est: float, direct: float) -> float:
+    """``1 - est / direct`` (the fraction of the direct method's error the estimator removes)."""
+    return float(1.0 - est / direct) if direct > 0 else float("nan")
+
+
+# ----------------------------------------------------------------------------------------------- stage
+def _estimator_labeler(ec: EvalEstimatorConfig, ckpt: Path) -> EstimatorLabeler:
+    return EstimatorLabeler(dataclasses.replace(ec.estimator, checkpoint=str(ckpt)))
+
+
+def _flat(d: dict[str, Any], prefix: str = "") -> dict[str, float]:
+    out: dict[str, float] = {}
+    for k, v in d.items():
+        key = f"{prefix}{k}"
+        if isinstance(v, dict):
+            out.update(_flat(v, key + "."))
+        elif isinstance(v, (int, float)) and not isinstance(v, bool):
+            out[key] = float(v)
+    return out
+
+
+def run(cfg: Any, ctx: Any) -> dict[str, float]:
+    """Stage entry (``cfg``: the typed root Config; ``ctx``: ``motionfield.stage.StageContext``)."""
+    from motionfield.evaluation import estimator_plots as plots
+    from motionfield.io import atomic_path, save_json
+
+    ec: EvalEstimatorConfig = cfg.eval_estimator
+    seed = int(cfg.run.seed)
+    t0 = time.perf_counter()
+    ckpt = ctx.inp(ec.checkpoint)
+    labelers: dict[str, Labeler] = {"direct": DirectLabeler(ec.direct), "estimator": _estimator_labeler(ec, ckpt)}
+    result: dict[str, Any] = {"checkpoint": str(ec.checkpoint)}
+    test = None
+    if ec.synthetic.enabled:
+        test = _synthetic_source(ctx.inp(ec.simgen_dir), ec)
+        result["synthetic"] = synthetic_eval(labelers["estimator"].model, test, seed, ec.synthetic.batch_size,
+                                             ec.direct.max_abs_dz, ctx.progress)
+    waving, kept, records = None, {}, {}
+    if ec.waving.enabled:
+        waving = load_waving(ctx.inp(ec.waving_dir), ec.waving, build_tracker(ec.waving.tracker), seed, ctx.progress)
+        fig_video = min(ec.figures.video, len(waving) - 1)
+        result["waving"] = {}
+        for name, lab in labelers.items():
+            records[name], k = waving_records(lab, waving, ec.waving, ec.fit, seed, keep_labels=fig_video)
+            kept[name] = k.get(fig_video, [])
+            result["waving"][name] = summarize(records[name])
+        w = result["waving"]
+        w["translation_mse_reduction"] = reduction(w["estimator"]["translation_mse"], w["direct"]["translation_mse"])
+        w["translation_mse_median_reduction"] = reduction(w["estimator"]["translation_mse_median"],
+                                                          w["direct"]["translation_mse_median"])
+        w["rotation_fro_reduction"] = reduction(w["estimator"]["rotation_fro"], w["direct"]["rotation_fro"])
+        result["robustness"] = robustness_curve(labelers, waving, ec, seed, result["waving"], ctx.progress)
+    result["ablation"] = ablation(ec, ctx, seed, test, waving)
+    result["wall_s"] = time.perf_counter() - t0
+    out_plots = ctx.out(ec.plots_dir)
+    with atomic_path(out_plots, is_dir=True) as tmp:
+        figs = plots.write_all(tmp, result, records, waving, kept, ec)
+    save_json(ctx.out(ec.metrics_file), result)
+    for name, fig in figs.items():
+        ctx.log_figure(fig, f"eval_estimator/{name}.png")
+    if waving and kept.get("estimator"):
+        pic, frames = plots.side_by_side(waving[min(ec.figures.video, len(waving) - 1)], kept, ec)
+        ctx.log_image(pic, "eval_estimator/side_by_side.png")
+        ctx.log_video(frames, "eval_estimator/direct_vs_estimator.mp4", fps=10.0)
+    ctx.log_artifact(ctx.out(ec.metrics_file), "eval_estimator")
+    ctx.log_artifact(out_plots, "eval_estimator/plots")
+    return _flat({k: v for k, v in result.items() if k in ("synthetic", "waving", "ablation", "wall_s")})
+
+
+def _synthetic_source(root: Path, ec: EvalEstimatorConfig) -> Sequence[dict]:
+    from motionfield.simgen.shards import open_split
+
+    split = open_split(root, ec.synthetic.split, cache_shards=2)
+    n = len(split) if not ec.synthetic.max_samples else min(len(split), ec.synthetic.max_samples)
+    return [split[i] for i in range(n)]
+
+
+def robustness_curve(labelers: dict[str, Labeler], waving: list[WavingVideo], ec: EvalEstimatorConfig, seed: int,
+                     clean: dict[str, Any], progress: Callable) -> dict[str, Any]:
+    """Translation MSE / rotation error of both methods against the std of injected depth noise."""
+    rc = ec.robustness
+    curve: dict[str, Any] = {"std_mm": list(map(float, rc.std_mm))}
+    for name in METHODS:
+        curve[name] = {"translation_mse": [], "rotation_fro": []}
+    for std in progress(rc.std_mm, desc="robustness", total=len(rc.std_mm)):
+        for name in METHODS:
+            if std == 0 and not rc.max_frames:
+                s = clean[name]
+            else:
+                s = summarize(waving_records(labelers[name], waving, ec.waving, ec.fit, seed, std_m=std / 1000.0,
+                                             max_frames=rc.max_frames)[0])
+            curve[name]["translation_mse"].append(s["translation_mse"])
+            curve[name]["rotation_fro"].append(s["rotation_fro"])
+    return curve
+
+
+def ablation(ec: EvalEstimatorConfig, ctx: Any, seed: int, test: Sequence[dict] | None,
+             waving: list[WavingVideo] | None) -> dict[str, Any]:
+    """Synthetic and waving errors of each intrinsics-map variant's estimator."""
+    out: dict[str, Any] = {}
+    for variant in ec.ablation.variants:
+        ckpt = ctx.inp(Path(ec.ablation.models_dir) / variant / ec.ablation.checkpoint)
+        if not ckpt.is_file():
+            raise FileNotFoundError(f"{ckpt}: no estimator for intrinsics-map variant {variant!r} (run `dvc repro "
+                                    f"train_estimator_ablation`, or set eval_estimator.ablation.variants=[])")
+        lab = _estimator_labeler(ec, ckpt)
+        row: dict[str, Any] = {}
+        if test is not None:
+            syn = synthetic_eval(lab.model, test, seed, ec.synthetic.batch_size, ec.direct.max_abs_dz)["estimator"]
+            row.update(synthetic_motion_epe_mm=syn["motion_epe_mm_mean"], synthetic_depth_mae_mm=syn["depth_mm_mean"])
+        if waving is not None:
+            s = summarize(waving_records(lab, waving, ec.waving, ec.fit, seed)[0])
+            row.update(waving_translation_mse=s["translation_mse"], waving_rotation_fro=s["rotation_fro"])
+        out[variant] = row
+    return out

@@ -1,0 +1,287 @@
+"""The ``estimator`` labeler (ours, paper sec. 4): noisy tracks + raw depth -> the learned 3D motion field.
+
+Per frame pair t -> t2 and object mask of frame t:
+
+1. an object-centric square crop around the mask (``geometry.square_box_around_mask``), resized to the
+   estimator's resolution with K updated (``geometry.crop_resize_K``; the intrinsics map carries the crop);
+2. the tracker's tracks, filtered as General Flow does (zero depth at either end, ``|dz| > max_abs_dz``), are
+   moved into the crop's pixels and rasterised into the model input: pixel flow (du, dv) in CROP pixels,
+   ``dz = raw depth of t2 at the track end - raw depth of t at the start`` (full-resolution lookups), and a
+   track-validity channel; several tracks falling on one crop pixel are averaged;
+3. ``MotionFieldEstimator.predict`` on the crop;
+4. the crop's outputs are sampled back at every full-resolution mask pixel (bilinear over the crop's mask
+   pixels only, nearest crop mask pixel where none of the four neighbours is on the mask).
+
+The field is defined on the whole mask (also where the sensor has holes or no track starts).
+"""
+from __future__ import annotations
+
+import os
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from motionfield.config import check
+from motionfield.geometry import crop_resize, crop_resize_K, square_box_around_mask
+from motionfield.label.labelers import LABELERS, Labeler, MotionFieldLabel, _check_pair
+from motionfield.label.lifting import track_depths
+from motionfield.label.trackers import Tracks
+from motionfield.video.types import Video
+
+
+@dataclass
+class EstimatorLabelerConfig:
+    """The learned labeler.
+
+    Attributes:
+        checkpoint: estimator checkpoint (repo-relative or absolute), e.g. ``models/estimator/best.pt``.
+        resolution: side of the square crop fed to the model (pixels); 0 = the resolution the checkpoint
+            was trained at.
+        crop_margin: margin of the square crop around the mask's bounding box, as a fraction of its side on
+            each side (simgen's ``camera.crop_margin``: train on the crops you label with).
+        min_crop_px: smallest crop side in full-resolution pixels.
+        max_abs_dz: tracks whose raw depth changes by more than this are not fed to the model (metres).
+        dense: ask the stage for dense tracks (every eroded-mask pixel) rather than the sparse set.
+        device: torch device of the model (``auto`` = cuda when available).
+        batch_size: crops per forward pass in :meth:`EstimatorLabeler.label_many`.
+    """
+
+    checkpoint: str = "models/estimator/best.pt"
+    resolution: int = 0
+    crop_margin: float = 0.15
+    min_crop_px: int = 16
+    max_abs_dz: float = 0.1
+    dense: bool = True
+    device: str = "auto"
+    batch_size: int = 32
+
+    def __post_init__(self) -> None:
+        p = "labeler.estimator"
+        check(bool(self.checkpoint), f"{p}.checkpoint", self.checkpoint, "must name an estimator checkpoint")
+        check(self.resolution == 0 or self.resolution >= 8, f"{p}.resolution", self.resolution,
+              "must be 0 (from the checkpoint) or >= 8")
+        check(0.0 <= self.crop_margin < 1.0, f"{p}.crop_margin", self.crop_margin, "must be in [0, 1)")
+        check(self.min_crop_px >= 4, f"{p}.min_crop_px", self.min_crop_px, "must be >= 4")
+        check(self.max_abs_dz > 0, f"{p}.max_abs_dz", self.max_abs_dz, "must be > 0 (metres)")
+        check(self.device == "auto" or self.device == "cpu" or self.device.startswith("cuda"),
+              f"{p}.device", self.device, "must be auto, cpu or cuda[:N]")
+        check(self.batch_size >= 1, f"{p}.batch_size", self.batch_size, "must be >= 1")
+
+
+# ------------------------------------------------------------------------------------------ crop geometry
+@dataclass(frozen=True)
+class Crop:
+    """A square crop ``box`` = (x0, y0, x1, y1) (integer pixel edges) of a frame resized to ``size`` x ``size``.
+
+    Attributes:
+        box: the crop in full-frame pixel edges (may extend past the image; zero-padded there).
+        size: output side (pixels).
+        K: ``3,3`` intrinsics of the crop (``crop_resize_K``).
+    """
+
+    box: tuple[int, int, int, int]
+    size: int
+    K: np.ndarray
+
+    @classmethod
+    def around(cls, mask: np.ndarray, K: np.ndarray, size: int, margin: float, min_px: int) -> "Crop":
+        box = square_box_around_mask(mask, margin=margin, min_size=min_px)
+        return cls(box=tuple(int(b) for b in box), size=int(size), K=crop_resize_K(K, box, (size, size)))
+
+    @property
+    def scale(self) -> float:
+        """Crop pixels per full-frame pixel."""
+        return self.size / float(self.box[2] - self.box[0])
+
+    def to_crop(self, uv: np.ndarray) -> np.ndarray:
+        """Full-frame pixel coordinates ``N,2`` (u, v) -> crop pixel coordinates (the ``crop_resize`` convention)."""
+        uv = np.asarray(uv, np.float64)
+        s = self.scale
+        return np.stack([(uv[:, 0] - self.box[0] + 0.5) * s - 0.5, (uv[:, 1] - self.box[1] + 0.5) * s - 0.5], 1)
+
+    def image(self, img: np.ndarray, interp: str = "nearest") -> np.ndarray:
+        return crop_resize(img, self.box, (self.size, self.size), interp)
+
+
+def rasterize_in_crop(crop: Crop, uv0: np.ndarray, duv: np.ndarray, dz: np.ndarray, mask_crop: np.ndarray
+                      ) -> tuple[np.ndarray, np.ndarray]:
+    """Tracks -> the model's "3D pixel flow" input on the crop.
+
+    Args:
+        crop: the crop.
+        uv0: ``N,2`` full-frame start pixels of the kept tracks.
+        duv: ``N,2`` full-frame pixel displacements.
+        dz: ``N`` metres, raw depth change along each track.
+        mask_crop: ``S,S`` bool object mask on the crop; tracks starting off it are ignored.
+
+    Returns:
+        flow ``3,S,S`` float32 (du, dv in crop pixels, dz m; averaged over the tracks starting in each crop
+        pixel, 0 elsewhere) and valid ``S,S`` bool.
+    """
+    S = crop.size
+    flow = np.zeros((3, S, S), np.float32)
+    valid = np.zeros((S, S), bool)
+    if len(uv0) == 0:
+        return flow, valid
+    c = np.rint(crop.to_crop(uv0)).astype(np.int64)
+    inside = (c[:, 0] >= 0) & (c[:, 0] < S) & (c[:, 1] >= 0) & (c[:, 1] < S)
+    c, duv, dz = c[inside], np.asarray(duv, np.float64)[inside], np.asarray(dz, np.float64)[inside]
+    on = mask_crop[c[:, 1], c[:, 0]]
+    c, duv, dz = c[on], duv[on], dz[on]
+    flat = c[:, 1] * S + c[:, 0]
+    count = np.bincount(flat, minlength=S * S).astype(np.float64)
+    vals = np.stack([duv[:, 0] * crop.scale, duv[:, 1] * crop.scale, dz])
+    sums = np.stack([np.bincount(flat, weights=v, minlength=S * S) for v in vals])
+    hit = count > 0
+    flow.reshape(3, -1)[:, hit] = (sums[:, hit] / count[hit]).astype(np.float32)
+    valid.reshape(-1)[hit] = True
+    return flow, valid
+
+
+def sample_on_mask(field: np.ndarray, mask: np.ndarray, uv: np.ndarray) -> np.ndarray:
+    """Sample a ``C,S,S`` field (defined on the ``S,S`` bool ``mask``) at ``N,2`` crop coordinates -> ``N,C``.
+
+    Bilinear over the four neighbours that lie on the mask (weights renormalised); where none does, the value
+    of the nearest mask pixel. Coordinates are clamped to the crop.
+    """
+    from scipy import ndimage
+
+    C, S, _ = field.shape
+    uv = np.clip(np.asarray(uv, np.float64), 0.0, S - 1.0)
+    u0 = np.clip(np.floor(uv[:, 0]).astype(np.int64), 0, S - 2)
+    v0 = np.clip(np.floor(uv[:, 1]).astype(np.int64), 0, S - 2)
+    fu, fv = uv[:, 0] - u0, uv[:, 1] - v0
+    acc = np.zeros((uv.shape[0], C))
+    wsum = np.zeros(uv.shape[0])
+    m = mask.astype(np.float64)
+    for du, dv, w in ((0, 0, (1 - fu) * (1 - fv)), (1, 0, fu * (1 - fv)), (0, 1, (1 - fu) * fv), (1, 1, fu * fv)):
+        ww = w * m[v0 + dv, u0 + du]
+        acc += ww[:, None] * field[:, v0 + dv, u0 + du].T
+        wsum += ww
+    out = acc / np.maximum(wsum, 1e-12)[:, None]
+    lost = wsum <= 1e-9
+    if lost.any():
+        _, (iv, iu) = ndimage.distance_transform_edt(~mask, return_indices=True)
+        nu = np.rint(uv[lost, 0]).astype(np.int64)
+        nv = np.rint(uv[lost, 1]).astype(np.int64)
+        out[lost] = field[:, iv[nv, nu], iu[nv, nu]].T
+    return out
+
+
+# ---------------------------------------------------------------------------------------------- labeler
+def resolve_device(name: str) -> str:
+    import torch
+
+    if name == "auto":
+        return "cuda" if torch.cuda.is_available() else "cpu"
+    return name
+
+
+def checkpoint_resolution(path: str | os.PathLike) -> int:
+    """The square input side an estimator checkpoint was trained at (from its recorded data resolution)."""
+    from motionfield.estimator.model import read_checkpoint
+
+    ckpt = read_checkpoint(path)
+    full = ckpt.get("config") if isinstance(ckpt.get("config"), dict) else {}
+    for info in (ckpt.get("data"), full.get("simgen")):  # the data it saw, else the simgen config of its run
+        if isinstance(info, dict) and "height" in info and "width" in info:
+            h, w = int(info["height"]), int(info["width"])
+            if h != w:
+                raise ValueError(f"{path}: the estimator was trained on {h}x{w} inputs; the estimator labeler "
+                                 "feeds square crops, set labeler.estimator.resolution")
+            return h
+    raise ValueError(f"{path}: the checkpoint does not record its training resolution; "
+                     "set labeler.estimator.resolution")
+
+
+@dataclass
+class _Prepared:
+    """One frame pair's model input on its crop."""
+
+    crop: Crop
+    depth: np.ndarray
+    flow: np.ndarray
+    mask: np.ndarray
+    valid: np.ndarray
+    mask_full: np.ndarray
+    stats: dict[str, float]
+
+
+@LABELERS.register("estimator")
+class EstimatorLabeler(Labeler):
+    """Ours: the Phase I estimator applied on an object-centric crop (see the module docstring)."""
+
+    def __init__(self, cfg: EstimatorLabelerConfig | None = None, model=None):
+        """Load ``cfg.checkpoint``, or use ``model`` (a ``MotionFieldEstimator``; then ``cfg.resolution`` must be
+        set) as it is."""
+        from motionfield.estimator.model import MotionFieldEstimator
+
+        self.cfg = cfg or EstimatorLabelerConfig()
+        self.dense_tracks = self.cfg.dense
+        if model is not None:
+            if not self.cfg.resolution:
+                raise ValueError("EstimatorLabeler(model=...): set labeler.estimator.resolution")
+            self.model, self.size = model.eval(), self.cfg.resolution
+            return
+        path = Path(self.cfg.checkpoint)
+        self.model = MotionFieldEstimator.load(path, map_location=resolve_device(self.cfg.device))
+        self.size = self.cfg.resolution or checkpoint_resolution(path)
+
+    def prepare(self, video: Video, t: int, t2: int, mask_t: np.ndarray, tracks: Tracks | None) -> _Prepared:
+        """The crop and the rasterised model input of one frame pair."""
+        mask = _check_pair(video, t, t2, mask_t)
+        if tracks is None:
+            raise ValueError(f"video {video.name!r}: the estimator labeler needs tracks")
+        if not mask.any():
+            raise ValueError(f"video {video.name!r} frame {t}: empty object mask")
+        c = self.cfg
+        crop = Crop.around(mask, video.K, self.size, c.crop_margin, c.min_crop_px)
+        d0, d1 = video.depth[t], video.depth[t2]
+        td = track_depths(tracks.points0, tracks.points1, tracks.valid, d0, d1, c.max_abs_dz)
+        keep = td.keep & mask[td.v0, td.u0]
+        mask_c = crop.image(mask)
+        uv0 = np.stack([td.u0, td.v0], 1)[keep].astype(np.float64)
+        duv = np.asarray(tracks.points1, np.float64)[keep] - uv0
+        flow, valid = rasterize_in_crop(crop, uv0, duv, (td.z1 - td.z0)[keep], mask_c)
+        depth_c = np.where(mask_c, crop.image(np.asarray(d0, np.float32)), 0.0).astype(np.float32)
+        stats = {"tracks": float(len(tracks)), "tracks_valid": float(np.count_nonzero(tracks.valid)),
+                 "tracks_kept": float(np.count_nonzero(keep)),
+                 "dropped_zero_depth": float(np.count_nonzero(td.dropped_zero_depth)),
+                 "dropped_dz": float(np.count_nonzero(td.dropped_dz)),
+                 "mask_pixels": float(np.count_nonzero(mask)), "crop_side_px": float(crop.box[2] - crop.box[0]),
+                 "crop_mask_pixels": float(np.count_nonzero(mask_c)),
+                 "crop_track_pixels": float(np.count_nonzero(valid))}
+        return _Prepared(crop=crop, depth=depth_c, flow=flow, mask=mask_c, valid=valid, mask_full=mask, stats=stats)
+
+    def finish(self, p: _Prepared, f_depth: np.ndarray, f_motion: np.ndarray) -> MotionFieldLabel:
+        """Map the crop's outputs back onto the full-frame mask pixels."""
+        h, w = p.mask_full.shape
+        out = np.zeros((4, h, w), np.float32)
+        valid = p.mask_full.copy()
+        if p.mask.any():
+            vs, us = np.nonzero(p.mask_full)
+            uv = p.crop.to_crop(np.stack([us, vs], 1))
+            vals = sample_on_mask(np.concatenate([f_depth[None], f_motion]).astype(np.float64), p.mask, uv)
+            out[:, vs, us] = vals.T.astype(np.float32)
+            valid[vs, us] = vals[:, 0] > 0
+        else:  # the object is thinner than a crop pixel: nothing the model saw
+            valid[:] = False
+        out[:, ~valid] = 0.0
+        return MotionFieldLabel(field=out, valid=valid, depth_valid=valid.copy(), stats=dict(p.stats))
+
+    def label(self, video: Video, t: int, t2: int, mask_t: np.ndarray, tracks: Tracks | None,
+              obj: str | None = None) -> MotionFieldLabel:
+        return self.label_many(video, [(t, t2, mask_t, tracks)])[0]
+
+    def label_many(self, video: Video, pairs: list[tuple[int, int, np.ndarray, Tracks | None]]
+                   ) -> list[MotionFieldLabel]:
+        """Label several frame pairs of one video with batched forward passes (same result as one by one)."""
+        prepared = [self.prepare(video, t, t2, m, tr) for t, t2, m, tr in pairs]
+        if not prepared:
+            return []
+        fd, fm = self.model.predict_batch(
+            np.stack([p.depth for p in prepared]), np.stack([p.flow for p in prepared]),
+            np.stack([p.mask for p in prepared]), np.stack([p.crop.K for p in prepared]),
+            np.stack([p.valid for p in prepared]), batch_size=self.cfg.batch_size)
+        return [self.finish(p, d, m) for p, d, m in zip(prepared, fd, fm)]

@@ -1,0 +1,356 @@
+"""Typed config of the Phase II motion-field policy (group ``policy``).
+
+Units: lengths in metres, image sizes in pixels of the policy's input. The defaults are the tiny preset;
+``conf/policy/default.yaml`` mirrors them field by field.
+
+One training = one (task, labeler, head, variant): ``policy.task``, ``policy.labeler``, ``policy.head`` pick the
+data and the head; ``policy.variant`` names a set of dotted overrides from ``policy.variants`` (the paper's
+ablations, e.g. ``no_masked_noise: [diffusion.masked_noise=false]``), applied by :meth:`PolicyConfig.effective`.
+Keeping the variants in config (not in code) puts them in ``params.yaml``, so DVC re-runs a stage when a
+variant's definition changes.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from motionfield.config import ConfigError, check, register_group
+from motionfield.estimator.config import INTRINSICS_VARIANTS, UNetConfig
+
+#: Registered heads (``motionfield.policy.model.HEADS``; a test keeps the two equal).
+HEAD_NAMES: tuple[str, ...] = ("gaussian", "diffusion")
+#: Framings (``motionfield.policy.data.VIEWS``; a test keeps the two equal).
+VIEW_NAMES: tuple[str, ...] = ("crop", "full")
+#: The variant without overrides.
+FULL_VARIANT = "full"
+PREDICTION_TYPES: tuple[str, ...] = ("sample", "epsilon")
+BETA_SCHEDULES: tuple[str, ...] = ("linear", "scaled_linear", "squaredcos_cap_v2")
+TIMESTEP_SPACINGS: tuple[str, ...] = ("leading", "trailing", "linspace")
+LR_SCHEDULES: tuple[str, ...] = ("cosine", "constant")
+
+
+def _prob(key: str, p: float) -> None:
+    check(0.0 <= p <= 1.0, key, p, "must be a probability in [0, 1]")
+
+
+def _pair(key: str, v: list[float], lo: float, hi: float) -> None:
+    check(len(v) == 2 and lo <= v[0] <= v[1] <= hi, key, v, f"must be [low, high] with {lo} <= low <= high <= {hi}")
+
+
+@dataclass
+class DiffusionConfig:
+    """DDIM head (``diffusers.DDIMScheduler``; paper appendix A).
+
+    Attributes:
+        train_steps: diffusion steps of training (paper 100).
+        inference_steps: DDIM sampling steps in ``predict`` (paper 12).
+        beta_schedule: noise schedule (paper ``squaredcos_cap_v2``).
+        prediction: what the U-Net outputs: ``sample`` (the clean field x0, so the paper's regression loss
+            Eq. L_pi applies to the output directly) or ``epsilon`` (the noise; loss on the noise).
+        timestep_spacing: DDIM timestep spacing; ``trailing`` starts sampling at t = train_steps - 1 (pure
+            noise, the state the sampler actually starts from), ``leading`` is the diffusers default.
+        masked_noise: noise only the object's pixels and re-mask the sample after every reverse step (paper's
+            "masked noise sample"); false = noise everywhere (the paper's "w/o Diff. Masking" ablation).
+        clip_sample: clip the predicted x0 (paper: no).
+    """
+
+    train_steps: int = 100
+    inference_steps: int = 12
+    beta_schedule: str = "squaredcos_cap_v2"
+    prediction: str = "sample"
+    timestep_spacing: str = "trailing"
+    masked_noise: bool = True
+    clip_sample: bool = False
+
+    def __post_init__(self) -> None:
+        p = "policy.diffusion"
+        check(self.train_steps >= 2, f"{p}.train_steps", self.train_steps, "must be >= 2")
+        check(1 <= self.inference_steps <= self.train_steps, f"{p}.inference_steps", self.inference_steps,
+              f"must be in [1, train_steps={self.train_steps}]")
+        check(self.beta_schedule in BETA_SCHEDULES, f"{p}.beta_schedule", self.beta_schedule,
+              f"must be one of {list(BETA_SCHEDULES)}")
+        check(self.prediction in PREDICTION_TYPES, f"{p}.prediction", self.prediction,
+              f"must be one of {list(PREDICTION_TYPES)}")
+        check(self.timestep_spacing in TIMESTEP_SPACINGS, f"{p}.timestep_spacing", self.timestep_spacing,
+              f"must be one of {list(TIMESTEP_SPACINGS)}")
+
+
+@dataclass
+class AugmentConfig:
+    """Training-time augmentation of the observation (paper sec. 4 and appendix A). No random shift: it would
+    move the camera centre the intrinsics map describes.
+
+    Attributes:
+        mask: random object-mask augmentation on/off (the paper's "w/o Masking Data Aug." ablation = false).
+        mask_prob: probability that a sample's object mask is occluded.
+        occluders: number of occluders drawn, uniform integer in [low, high].
+        occluder_size: occluder half-extent relative to the object's bounding-box side, uniform in [low, high].
+        max_drop_frac: occlusions never hide more than this fraction of the object mask.
+        target_mask_prob: probability that the target's mask is occluded the same way.
+        edge_prob: probability of a 1-pixel erosion or dilation of the object mask (silhouette jitter).
+        brightness: RGB gain uniform in [1 - brightness, 1 + brightness].
+        hue_deg: hue shift uniform in [-hue_deg, hue_deg] degrees.
+    """
+
+    mask: bool = True
+    mask_prob: float = 0.5
+    occluders: list[int] = field(default_factory=lambda: [1, 3])
+    occluder_size: list[float] = field(default_factory=lambda: [0.1, 0.35])
+    max_drop_frac: float = 0.4
+    target_mask_prob: float = 0.2
+    edge_prob: float = 0.3
+    brightness: float = 0.2
+    hue_deg: float = 8.0
+
+    def __post_init__(self) -> None:
+        p = "policy.augment"
+        for k in ("mask_prob", "target_mask_prob", "edge_prob"):
+            _prob(f"{p}.{k}", getattr(self, k))
+        check(len(self.occluders) == 2 and 1 <= self.occluders[0] <= self.occluders[1], f"{p}.occluders",
+              self.occluders, "must be [low, high] with 1 <= low <= high")
+        _pair(f"{p}.occluder_size", self.occluder_size, 0.0, 2.0)
+        check(0.0 < self.max_drop_frac < 1.0, f"{p}.max_drop_frac", self.max_drop_frac, "must be in (0, 1)")
+        check(0.0 <= self.brightness < 1.0, f"{p}.brightness", self.brightness, "must be in [0, 1)")
+        check(0.0 <= self.hue_deg <= 180.0, f"{p}.hue_deg", self.hue_deg, "must be in [0, 180] degrees")
+
+
+@dataclass
+class NormConfig:
+    """Scaling inside the model. The scales themselves are measured on the training split (stored in the
+    checkpoint, see ``motionfield.policy.data.Normalizer``); these are their floors and fixed parts.
+
+    Attributes:
+        min_depth_scale_m: floor of the relative-depth unit (object depth minus its median depth).
+        min_motion_scale_m: floor of the motion unit (RMS of the labels' motion components).
+        min_abs_depth_scale_m: floor of the spread of the objects' median depths (the absolute-depth channel).
+        clip: normalised inputs are clipped to +-clip.
+    """
+
+    min_depth_scale_m: float = 0.005
+    min_motion_scale_m: float = 0.0005
+    min_abs_depth_scale_m: float = 0.05
+    clip: float = 20.0
+
+    def __post_init__(self) -> None:
+        for k in ("min_depth_scale_m", "min_motion_scale_m", "min_abs_depth_scale_m", "clip"):
+            check(getattr(self, k) > 0, f"policy.norm.{k}", getattr(self, k), "must be > 0")
+
+
+@dataclass
+class LossConfig:
+    """Masked Huber on the normalised field: depth + alpha * motion (paper Eq. L_pi, alpha = 3)."""
+
+    alpha: float = 3.0
+    huber_delta: float = 1.0
+
+    def __post_init__(self) -> None:
+        check(self.alpha >= 0, "policy.loss.alpha", self.alpha, "must be >= 0")
+        check(self.huber_delta > 0, "policy.loss.huber_delta", self.huber_delta, "must be > 0")
+
+
+@dataclass
+class OptimConfig:
+    """AdamW (paper: lr 1e-4, weight decay 0.01, batch 48, 1000 epochs), warm-up + cosine, EMA.
+
+    Attributes:
+        steps: optimisation steps; 0 = derive from ``epochs`` (ceil(epochs * train frames / global batch)).
+        epochs: passes over the training frames when ``steps`` is 0.
+        batch_size: samples per step per process.
+        ema_decay: EMA of the weights (used by ``predict``), decay warmed up as min(decay, (1+s)/(10+s)).
+    """
+
+    lr: float = 2e-3
+    weight_decay: float = 0.01
+    betas: list[float] = field(default_factory=lambda: [0.9, 0.999])
+    batch_size: int = 16
+    steps: int = 150
+    epochs: float = 0.0
+    warmup_steps: int = 15
+    schedule: str = "cosine"
+    min_lr_ratio: float = 0.05
+    grad_clip: float = 1.0
+    ema_decay: float = 0.99
+
+    def __post_init__(self) -> None:
+        p = "policy.optim"
+        check(self.lr > 0, f"{p}.lr", self.lr, "must be > 0")
+        check(self.weight_decay >= 0, f"{p}.weight_decay", self.weight_decay, "must be >= 0")
+        check(len(self.betas) == 2 and all(0 <= b < 1 for b in self.betas), f"{p}.betas", self.betas,
+              "must be two values in [0, 1)")
+        check(self.batch_size >= 1, f"{p}.batch_size", self.batch_size, "must be >= 1")
+        check(self.steps >= 0, f"{p}.steps", self.steps, "must be >= 0 (0 = from epochs)")
+        check(self.epochs >= 0, f"{p}.epochs", self.epochs, "must be >= 0")
+        check((self.steps > 0) != (self.epochs > 0), f"{p}.steps", self.steps,
+              f"set exactly one of policy.optim.steps and policy.optim.epochs (epochs={self.epochs})")
+        check(self.warmup_steps >= 0, f"{p}.warmup_steps", self.warmup_steps, "must be >= 0")
+        check(self.schedule in LR_SCHEDULES, f"{p}.schedule", self.schedule, f"must be one of {list(LR_SCHEDULES)}")
+        check(0 <= self.min_lr_ratio <= 1, f"{p}.min_lr_ratio", self.min_lr_ratio, "must be in [0, 1]")
+        check(self.grad_clip >= 0, f"{p}.grad_clip", self.grad_clip, "must be >= 0 (0 = off)")
+        check(0 <= self.ema_decay < 1, f"{p}.ema_decay", self.ema_decay, "must be in [0, 1)")
+
+
+@dataclass
+class TrainConfig:
+    """Training loop and validation.
+
+    Attributes:
+        val_fraction: fraction of the videos (episodes) held out for validation (at least one video when there
+            are two or more).
+        val_max_frames: validate on at most this many frames (evenly spaced; 0 = all).
+        val_batch_size: frames per validation batch.
+        val_every_steps: validation (EMA weights) every this-many steps and at the end (0 = at the end only).
+        min_valid_pixels: frames with fewer labeled object pixels at the policy resolution are skipped.
+        checkpoint_every_steps: resume checkpoint every this-many steps (0 = never; no resume).
+        log_every_steps: training losses to MLflow every this-many steps.
+        figures: validation frames drawn in the prediction figure (0 = none).
+        resume: continue an interrupted run with the same config and data from its resume checkpoint.
+        amp: bfloat16 autocast on CUDA (ignored on CPU).
+    """
+
+    val_fraction: float = 0.2
+    val_max_frames: int = 64
+    val_batch_size: int = 32
+    val_every_steps: int = 0
+    min_valid_pixels: int = 8
+    checkpoint_every_steps: int = 50
+    log_every_steps: int = 10
+    figures: int = 4
+    resume: bool = True
+    amp: bool = True
+
+    def __post_init__(self) -> None:
+        p = "policy.train"
+        check(0.0 <= self.val_fraction < 1.0, f"{p}.val_fraction", self.val_fraction, "must be in [0, 1)")
+        for k in ("val_max_frames", "val_every_steps", "checkpoint_every_steps", "figures"):
+            check(getattr(self, k) >= 0, f"{p}.{k}", getattr(self, k), "must be >= 0")
+        for k in ("val_batch_size", "min_valid_pixels", "log_every_steps"):
+            check(getattr(self, k) >= 1, f"{p}.{k}", getattr(self, k), "must be >= 1")
+
+
+@dataclass
+class PolicyConfig:
+    """The Phase II policy: data, model, head, training.
+
+    Attributes:
+        task, labeler: train on ``<labels_dir>/<task>/<labeler>/`` (the label stage's output).
+        head: ``gaussian`` (direct regression) or ``diffusion`` (DDIM).
+        variant: ``full`` or a key of ``variants``.
+        variants: name -> dotted overrides of this group (keys relative to ``policy.``), e.g.
+            ``[diffusion.masked_noise=false]``.
+        labels_dir: repo-relative root of the labeled datasets.
+        out_dir: repo-relative root of the trained policies; one folder per training, see :meth:`model_dir`.
+        resume_dir: repo-relative root of resume checkpoints (not a DVC output, so it survives DVC deleting the
+            output before a re-run); removed when a training completes.
+        height, width: policy input resolution (multiples of ``2 ** (len(model.channel_mults) - 1)``); frames
+            are resized to it (K updated) and predictions mapped back to the observation's resolution.
+        view: how a frame is framed for the policy (``policy.data.VIEWS``): ``crop`` = a box around the object
+            and target masks (widened by ``crop_margin`` of its size on each side, to the policy's aspect ratio,
+            at least ``crop_min_px`` source pixels high; the intrinsics map carries the crop, so no geometry is
+            lost: everything else is masked out anyway), or ``full`` = the whole image.
+        intrinsics_map: intrinsics-map input variant (``geometry.intrinsics_map``).
+    """
+
+    task: str = "rotate"
+    labeler: str = "estimator"
+    head: str = "diffusion"
+    variant: str = FULL_VARIANT
+    variants: dict[str, list[str]] = field(default_factory=lambda: {
+        "no_masked_noise": ["diffusion.masked_noise=false"],
+        "no_mask_aug": ["augment.mask=false"],
+    })
+    labels_dir: str = "data/labels"
+    out_dir: str = "models/policy"
+    resume_dir: str = "models/policy_resume"
+    height: int = 48
+    width: int = 64
+    view: str = "crop"
+    crop_margin: float = 0.15
+    crop_min_px: int = 16
+    intrinsics_map: str = "full"
+    model: UNetConfig = field(default_factory=lambda: UNetConfig(base_channels=8, channel_mults=[1, 2, 4, 8, 8]))
+    diffusion: DiffusionConfig = field(default_factory=DiffusionConfig)
+    augment: AugmentConfig = field(default_factory=AugmentConfig)
+    norm: NormConfig = field(default_factory=NormConfig)
+    loss: LossConfig = field(default_factory=LossConfig)
+    optim: OptimConfig = field(default_factory=OptimConfig)
+    train: TrainConfig = field(default_factory=TrainConfig)
+
+    def __post_init__(self) -> None:
+        for k in ("task", "labeler"):
+            v = getattr(self, k)
+            check(bool(v) and "/" not in v, f"policy.{k}", v, "must be a non-empty name without '/'")
+        for k in ("labels_dir", "out_dir", "resume_dir"):
+            check(bool(getattr(self, k)), f"policy.{k}", getattr(self, k), "must be a non-empty path")
+        check(self.head in HEAD_NAMES, "policy.head", self.head, f"must be one of {list(HEAD_NAMES)}")
+        check(self.view in VIEW_NAMES, "policy.view", self.view, f"must be one of {list(VIEW_NAMES)}")
+        check(0.0 <= self.crop_margin <= 2.0, "policy.crop_margin", self.crop_margin, "must be in [0, 2]")
+        check(self.crop_min_px >= 1, "policy.crop_min_px", self.crop_min_px, "must be >= 1")
+        check(self.intrinsics_map in INTRINSICS_VARIANTS, "policy.intrinsics_map", self.intrinsics_map,
+              f"must be one of {list(INTRINSICS_VARIANTS)}")
+        self.model.validate("policy.model")
+        m = self.model.multiple
+        check(self.height >= m and self.width >= m and self.height % m == 0 and self.width % m == 0,
+              "policy.height/width", (self.height, self.width),
+              f"must be positive multiples of {m} (2 ** downsamples of policy.model.channel_mults)")
+        check(FULL_VARIANT not in self.variants, "policy.variants", sorted(self.variants),
+              f"{FULL_VARIANT!r} is the variant without overrides; do not define it")
+        check(self.variant == FULL_VARIANT or self.variant in self.variants, "policy.variant", self.variant,
+              f"must be {FULL_VARIANT!r} or one of policy.variants {sorted(self.variants)}")
+        for name, overrides in self.variants.items():
+            check(bool(name) and "/" not in name and "-" not in name, "policy.variants", name,
+                  "variant names must be non-empty, without '/' or '-'")
+            for ov in overrides:
+                _check_override(f"policy.variants.{name}", ov, self)
+
+    @property
+    def model_name(self) -> str:
+        """Folder name of this training below ``<out_dir>/<task>/<labeler>/``: ``<head>[-<variant>]``."""
+        return model_name(self.head, self.variant)
+
+    def model_dir(self) -> str:
+        """Repo-relative output folder of this training."""
+        return model_dir(self.out_dir, self.task, self.labeler, self.head, self.variant)
+
+    def labels_path(self) -> str:
+        return str(Path(self.labels_dir) / self.task / self.labeler)
+
+    def effective(self) -> "PolicyConfig":
+        """This config with the variant's overrides applied (``variant`` kept as the name); validated."""
+        if self.variant == FULL_VARIANT:
+            return self
+        from omegaconf import OmegaConf
+        from omegaconf.errors import OmegaConfBaseException
+
+        base = OmegaConf.structured(self)
+        try:
+            merged = OmegaConf.merge(base, OmegaConf.from_dotlist(list(self.variants[self.variant])))
+            return OmegaConf.to_object(merged)
+        except OmegaConfBaseException as err:
+            raise ConfigError(f"policy.variants.{self.variant}: {str(err).splitlines()[0]}") from None
+
+
+def model_name(head: str, variant: str = FULL_VARIANT) -> str:
+    """``<head>`` for the full variant, else ``<head>-<variant>``."""
+    return head if variant == FULL_VARIANT else f"{head}-{variant}"
+
+
+def model_dir(out_dir: str, task: str, labeler: str, head: str, variant: str = FULL_VARIANT) -> str:
+    """Repo-relative folder of one trained policy: ``<out_dir>/<task>/<labeler>/<head>[-<variant>]`` (holds
+    ``policy.pt`` and ``metrics.json``). The evaluation stage finds policies with this function."""
+    return str(Path(out_dir) / task / labeler / model_name(head, variant))
+
+
+def _check_override(key: str, override: str, cfg: PolicyConfig) -> None:
+    """``override`` is ``a.b.c=value`` naming an existing field of ``cfg`` (not a variant field itself)."""
+    check("=" in override, key, override, "each override must be 'dotted.key=value'")
+    path = override.split("=", 1)[0].strip()
+    parts = path.split(".")
+    check(parts[0] not in ("variant", "variants", "task", "labeler", "head"), key, override,
+          "a variant cannot change policy.variant(s), task, labeler or head")
+    obj: object = cfg
+    for part in parts:
+        check(hasattr(obj, part), key, override, f"unknown key policy.{path}")
+        obj = getattr(obj, part)
+
+
+register_group("policy", PolicyConfig)

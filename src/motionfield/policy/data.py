@@ -1,0 +1,402 @@
+"""Policy data: labeled videos -> frames at the policy resolution, the episode split, normalisation,
+augmentation and batches.
+
+Preprocessing is shared by training and ``Policy.predict``: :func:`view_box` frames the observation (the whole
+image or a box around the object and target), :func:`crop_observation` cuts and resizes it to the policy
+resolution (K updated with ``geometry.crop_resize_K``), :func:`intrinsics_channels` gives its intrinsics map.
+
+Randomness is stateless: the frames of training step ``s`` (rank ``r``) and their augmentation are functions of
+(seed, s, r) only (:func:`step_positions`, :func:`augment_rng`), so a resumed run sees exactly the batches an
+uninterrupted one would have seen.
+"""
+from __future__ import annotations
+
+import functools
+from dataclasses import asdict, dataclass
+from typing import Any, Callable, Sequence
+
+import cv2
+import numpy as np
+import torch
+
+from motionfield.geometry import crop_resize, crop_resize_K, intrinsics_map
+from motionfield.label.dataset import LabeledVideo
+from motionfield.policy.config import AugmentConfig, NormConfig, PolicyConfig
+
+_SPLIT_STREAM, _ORDER_STREAM, _AUG_STREAM = 3, 11, 13
+
+
+class PolicyDataError(ValueError):
+    """The labeled data cannot train a policy (no usable frames, empty split); the message says where."""
+
+
+# ------------------------------------------------------------------------------------------ preprocessing
+Box = tuple[int, int, int, int]
+
+
+def _full_box(mask_object: np.ndarray, mask_target: np.ndarray, out_hw: tuple[int, int], margin: float,
+              min_px: int) -> Box:
+    H, W = mask_object.shape
+    return 0, 0, W, H
+
+
+def _crop_box(mask_object: np.ndarray, mask_target: np.ndarray, out_hw: tuple[int, int], margin: float,
+              min_px: int) -> Box:
+    """Integer box (pixel edges) around the union of the masks: ``margin`` of its size on each side, widened to
+    the policy's aspect ratio w/h, at least ``min_px`` high; may extend past the image (zero padded)."""
+    union = mask_object | mask_target
+    rows, cols = np.flatnonzero(union.any(axis=1)), np.flatnonzero(union.any(axis=0))
+    if rows.size == 0:
+        return _full_box(mask_object, mask_target, out_hw, margin, min_px)
+    y0, y1, x0, x1 = rows[0], rows[-1] + 1, cols[0], cols[-1] + 1
+    aspect = out_hw[1] / out_hw[0]
+    bh, bw = (y1 - y0) * (1 + 2 * margin), (x1 - x0) * (1 + 2 * margin)
+    bh = max(bh, bw / aspect, float(min_px))
+    bh_i = int(np.ceil(bh - 1e-9))
+    bw_i = max(1, int(round(bh_i * aspect)))
+    bx0 = int(np.floor((x0 + x1 - bw_i) / 2.0 + 0.5))
+    by0 = int(np.floor((y0 + y1 - bh_i) / 2.0 + 0.5))
+    return bx0, by0, bx0 + bw_i, by0 + bh_i
+
+
+#: How the policy frames an observation: the whole image, or a box around the object and the target (the
+#: intrinsics map carries the crop's K, so the geometry is unchanged and the model sees more object pixels).
+VIEWS: dict[str, Callable[..., Box]] = {"full": _full_box, "crop": _crop_box}
+
+
+def view_box(cfg: PolicyConfig, mask_object: np.ndarray, mask_target: np.ndarray) -> Box:
+    """The box (x0, y0, x1, y1), pixel edges, the policy sees of a frame with these masks."""
+    return VIEWS[cfg.view](np.asarray(mask_object, bool), np.asarray(mask_target, bool), (cfg.height, cfg.width),
+                           cfg.crop_margin, cfg.crop_min_px)
+
+
+def crop_observation(rgb: np.ndarray, depth: np.ndarray, mask_object: np.ndarray, mask_target: np.ndarray,
+                     K: np.ndarray, box: Box, out_hw: tuple[int, int]) -> dict[str, np.ndarray]:
+    """One frame cut to ``box`` and resized to the policy resolution ``out_hw`` = (h, w).
+
+    Args: rgb (H,W,3) uint8, depth (H,W) float32 m (0 = hole), masks (H,W) bool, K (3,3).
+    Returns dict rgb (h,w,3) uint8 (bilinear), depth (h,w) float32 (nearest: no mixing across edges or holes),
+    mask_object / mask_target (h,w) bool (nearest), K (3,3) of the output (``geometry.crop_resize_K``).
+    Outside the image: zeros (no measurement, off the masks).
+    """
+    near = "nearest"
+    return {
+        "rgb": crop_resize(np.ascontiguousarray(rgb), box, out_hw, "linear"),
+        "depth": crop_resize(np.ascontiguousarray(depth, dtype=np.float32), box, out_hw, near),
+        "mask_object": crop_resize(np.asarray(mask_object, bool), box, out_hw, near),
+        "mask_target": crop_resize(np.asarray(mask_target, bool), box, out_hw, near),
+        "K": crop_resize_K(K, box, out_hw),
+    }
+
+
+def crop_labels(field: np.ndarray, valid: np.ndarray, box: Box, out_hw: tuple[int, int]
+                ) -> tuple[np.ndarray, np.ndarray]:
+    """Label field (4,H,W) m and validity (H,W) cut and resized like the depth (nearest)."""
+    f = crop_resize(np.ascontiguousarray(field.transpose(1, 2, 0), dtype=np.float32), box, out_hw, "nearest")
+    return f.transpose(2, 0, 1).copy(), crop_resize(np.asarray(valid, bool), box, out_hw, "nearest")
+
+
+def intrinsics_channels(K: np.ndarray, hw: tuple[int, int], variant: str, f_ref: float) -> np.ndarray:
+    """Intrinsics maps (B,C,h,w) float32 of intrinsics K (B,3,3) at the policy resolution."""
+    K = np.asarray(K, np.float64).reshape(-1, 3, 3)
+    return np.stack([intrinsics_map(k, hw[0], hw[1], variant, f_ref) for k in K])
+
+
+# ------------------------------------------------------------------------------------------------ frames
+@dataclass
+class FrameSet:
+    """Labeled frames as the policy sees them (N frames of V videos), at the policy resolution h,w.
+
+    Attributes:
+        rgb: N,h,w,3 uint8. depth: N,h,w float32 m. mask_object, mask_target, valid: N,h,w bool.
+        field: N,4,h,w float32 label [Z, dX, dY, dZ] m. K: N,3,3 of each frame's view (crop + resize).
+        box: N,4 the view box in the source frame. video: N index into ``names``. frame: N source frame index.
+        names: V video names.
+    """
+
+    rgb: np.ndarray
+    depth: np.ndarray
+    mask_object: np.ndarray
+    mask_target: np.ndarray
+    field: np.ndarray
+    valid: np.ndarray
+    K: np.ndarray
+    box: np.ndarray
+    video: np.ndarray
+    frame: np.ndarray
+    names: list[str]
+
+    def __len__(self) -> int:
+        return int(self.rgb.shape[0])
+
+    @property
+    def hw(self) -> tuple[int, int]:
+        return tuple(self.depth.shape[1:])
+
+
+_EMPTY_DTYPES = {"rgb": np.uint8, "depth": np.float32, "field": np.float32, "K": np.float64, "box": np.int64}
+
+
+def build_frameset(videos: Sequence[LabeledVideo], cfg: PolicyConfig) -> FrameSet:
+    """All frames of ``videos`` framed by ``cfg.view`` with at least ``cfg.train.min_valid_pixels`` labeled
+    object pixels at the policy resolution."""
+    hw = (cfg.height, cfg.width)
+    keys = ("rgb", "depth", "mask_object", "mask_target", "field", "valid", "K", "box")
+    cols: dict[str, list[np.ndarray]] = {k: [] for k in keys}
+    vid, frm = [], []
+    for vi, lv in enumerate(videos):
+        for t in range(len(lv)):
+            box = view_box(cfg, lv.mask_object[t], lv.mask_target[t])
+            obs = crop_observation(lv.rgb[t], lv.depth[t], lv.mask_object[t], lv.mask_target[t], lv.K, box, hw)
+            field, valid = crop_labels(lv.field[t], lv.valid[t], box, hw)
+            valid &= obs["mask_object"]
+            if int(valid.sum()) < cfg.train.min_valid_pixels:
+                continue
+            for k in ("rgb", "depth", "mask_object", "mask_target", "K"):
+                cols[k].append(obs[k])
+            cols["field"].append(field * valid[None])
+            cols["valid"].append(valid)
+            cols["box"].append(np.asarray(box, np.int64))
+            vid.append(vi)
+            frm.append(int(lv.frame[t]))
+    h, w = hw
+    shapes = {"rgb": (h, w, 3), "field": (4, h, w), "K": (3, 3), "box": (4,)}
+    arr = {k: np.stack(v) if v else np.zeros((0, *shapes.get(k, (h, w))), _EMPTY_DTYPES.get(k, bool))
+           for k, v in cols.items()}
+    return FrameSet(**arr, video=np.asarray(vid, np.int64), frame=np.asarray(frm, np.int64),
+                    names=[v.name for v in videos])
+
+
+def split_by_episode(names: Sequence[str], val_fraction: float, seed: int) -> tuple[list[str], list[str]]:
+    """Videos (episodes) -> (train names, val names): a seeded choice of round(val_fraction * V) videos, at least
+    one when ``val_fraction > 0`` and there are two or more videos, never all of them. Order as in ``names``."""
+    names = list(names)
+    n_val = int(round(val_fraction * len(names)))
+    if val_fraction > 0 and len(names) >= 2:
+        n_val = min(max(n_val, 1), len(names) - 1)
+    else:
+        n_val = 0
+    rng = np.random.default_rng([int(seed), _SPLIT_STREAM])
+    val = set(rng.permutation(sorted(names))[:n_val].tolist())
+    return [n for n in names if n not in val], [n for n in names if n in val]
+
+
+def evenly_spaced(n: int, k: int) -> np.ndarray:
+    """``min(n, k)`` indices spread evenly over ``range(n)`` (all when ``k`` is 0)."""
+    if k <= 0 or k >= n:
+        return np.arange(n)
+    return np.unique(np.linspace(0, n - 1, k).round().astype(np.int64))
+
+
+# --------------------------------------------------------------------------------------------- normaliser
+@dataclass
+class Normalizer:
+    """Scaling inside the model, measured on the training frames; saved in the checkpoint.
+
+    Network input depth: ``(depth - z_ref) / depth_scale_m`` on the masks (z_ref = the object's median input
+    depth per frame) and the absolute channel ``(z_ref - depth_offset_m) / abs_depth_scale_m``; the depth head
+    predicts ``(Z - z_ref) / depth_scale_m`` minus the (relative) input depth where present; the motion head
+    ``F_motion / motion_scale_m``. ``f_ref`` normalises the intrinsics map's inverse-focal channels.
+    """
+
+    depth_offset_m: float
+    abs_depth_scale_m: float
+    depth_scale_m: float
+    motion_scale_m: float
+    f_ref: float
+
+    @classmethod
+    def fit(cls, fs: FrameSet, cfg: NormConfig) -> "Normalizer":
+        if len(fs) == 0:
+            raise PolicyDataError("cannot fit the normalisation on an empty training set")
+        z_refs, rel, motion = [], [], []
+        for i in range(len(fs)):
+            z = object_depth_ref(fs.depth[i], fs.mask_object[i], fs.mask_target[i])
+            if z is None:
+                continue
+            z_refs.append(z)
+            v = fs.valid[i]
+            rel.append(fs.field[i, 0][v] - z)
+            motion.append(fs.field[i, 1:, v].ravel())
+        z_arr = np.asarray(z_refs) if z_refs else np.asarray([0.5])
+        rel_a = np.concatenate(rel) if rel else np.zeros(1)
+        mot_a = np.concatenate(motion) if motion else np.zeros(1)
+        return cls(
+            depth_offset_m=float(np.median(z_arr)),
+            abs_depth_scale_m=max(float(z_arr.std()), cfg.min_abs_depth_scale_m),
+            depth_scale_m=max(float(np.sqrt(np.mean(rel_a ** 2))), cfg.min_depth_scale_m),
+            motion_scale_m=max(float(np.sqrt(np.mean(mot_a ** 2))), cfg.min_motion_scale_m),
+            f_ref=float(np.median(np.concatenate([fs.K[:, 0, 0], fs.K[:, 1, 1]]))),  # the views' focal lengths
+        )
+
+    def to_dict(self) -> dict[str, float]:
+        return asdict(self)
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> "Normalizer":
+        return cls(**{k: float(d[k]) for k in cls.__dataclass_fields__})
+
+
+def object_depth_ref(depth: np.ndarray, mask_object: np.ndarray, mask_target: np.ndarray) -> float | None:
+    """Median measured depth (m) on the object's mask, else on the target's, else None."""
+    for m in (mask_object, mask_target):
+        d = depth[m & (depth > 0)]
+        if d.size:
+            return float(np.median(d))
+    return None
+
+
+# ------------------------------------------------------------------------------------------- augmentation
+def occlude_mask(mask: np.ndarray, rng: np.random.Generator, cfg: AugmentConfig) -> np.ndarray:
+    """Hide parts of a bool mask (h,w) under random rotated ellipses / rectangles placed on the object (a hand's
+    or gripper's fingers), never more than ``cfg.max_drop_frac`` of it."""
+    area = int(mask.sum())
+    if area == 0:
+        return mask
+    ys, xs = np.nonzero(mask)
+    side = float(max(ys.max() - ys.min() + 1, xs.max() - xs.min() + 1))
+    h, w = mask.shape
+    yy, xx = np.mgrid[0:h, 0:w].astype(np.float32)
+    keep_min = (1.0 - cfg.max_drop_frac) * area
+    out = mask.copy()
+    for _ in range(int(rng.integers(cfg.occluders[0], cfg.occluders[1] + 1))):
+        j = int(rng.integers(ys.size))
+        cy, cx = ys[j] + rng.uniform(-0.25, 0.25) * side, xs[j] + rng.uniform(-0.25, 0.25) * side
+        a, b = (max(1.0, rng.uniform(*cfg.occluder_size) * side) for _ in range(2))
+        th = rng.uniform(0.0, np.pi)
+        u = (xx - cx) * np.cos(th) + (yy - cy) * np.sin(th)
+        v = -(xx - cx) * np.sin(th) + (yy - cy) * np.cos(th)
+        shape = (u / a) ** 2 + (v / b) ** 2 <= 1.0 if rng.random() < 0.5 else \
+            np.maximum(np.abs(u) / a, np.abs(v) / b) <= 1.0
+        cand = out & ~shape
+        if cand.sum() >= keep_min:
+            out = cand
+    return out
+
+
+def jitter_edge(mask: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """1-pixel erosion or dilation (3x3) of a bool mask; an erosion that would empty it is skipped."""
+    k = np.ones((3, 3), np.uint8)
+    if rng.random() < 0.5:
+        er = cv2.erode(mask.astype(np.uint8), k).astype(bool)
+        return er if er.any() else mask
+    return cv2.dilate(mask.astype(np.uint8), k).astype(bool)
+
+
+def jitter_color(rgb: np.ndarray, rng: np.random.Generator, cfg: AugmentConfig) -> np.ndarray:
+    """Hue shift (uniform +-hue_deg) and brightness gain (uniform 1 +- brightness) of an (h,w,3) uint8 image."""
+    out = rgb
+    if cfg.hue_deg > 0:
+        hsv = cv2.cvtColor(np.ascontiguousarray(rgb), cv2.COLOR_RGB2HSV)  # OpenCV hue: 0..179 = 0..358 deg
+        shift = rng.uniform(-cfg.hue_deg, cfg.hue_deg) / 2.0
+        hsv[..., 0] = np.mod(hsv[..., 0].astype(np.float32) + shift, 180.0).astype(np.uint8)
+        out = cv2.cvtColor(hsv, cv2.COLOR_HSV2RGB)
+    if cfg.brightness > 0:
+        gain = rng.uniform(1.0 - cfg.brightness, 1.0 + cfg.brightness)
+        out = np.clip(out.astype(np.float32) * gain, 0, 255).astype(np.uint8)
+    return out
+
+
+def augment_frame(rgb: np.ndarray, mask_object: np.ndarray, mask_target: np.ndarray, rng: np.random.Generator,
+                  cfg: AugmentConfig) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Augmented (rgb, mask_object, mask_target) of one frame (policy resolution)."""
+    mo, mt = mask_object, mask_target
+    if cfg.mask:
+        if rng.random() < cfg.mask_prob:
+            mo = occlude_mask(mo, rng, cfg)
+        if rng.random() < cfg.edge_prob:
+            mo = jitter_edge(mo, rng)
+        if mt.any() and rng.random() < cfg.target_mask_prob:
+            mt = occlude_mask(mt, rng, cfg)
+    return jitter_color(rgb, rng, cfg), mo, mt
+
+
+# ------------------------------------------------------------------------------------------------ batches
+def step_positions(step: int, batch_size: int, rank: int, world: int) -> np.ndarray:
+    """Positions (in the endless sequence of shuffled epochs) of the samples rank ``rank`` trains on at
+    ``step``: global batch ``step`` is positions [step * B * world, (step + 1) * B * world)."""
+    start = (step * world + rank) * batch_size
+    return np.arange(start, start + batch_size, dtype=np.int64)
+
+
+@functools.lru_cache(maxsize=4)
+def _epoch_perm(n: int, seed: int, epoch: int) -> np.ndarray:
+    return np.random.default_rng([seed, _ORDER_STREAM, epoch]).permutation(n)
+
+
+def positions_to_indices(positions: np.ndarray, n: int, seed: int) -> np.ndarray:
+    """Frame indices of sequence positions: epoch ``p // n`` is a seeded permutation of the ``n`` frames."""
+    return np.asarray([_epoch_perm(n, seed, int(p // n))[int(p % n)] for p in positions], np.int64)
+
+
+def augment_rng(seed: int, position: int) -> np.random.Generator:
+    return np.random.default_rng([int(seed), _AUG_STREAM, int(position)])
+
+
+@dataclass
+class Batch:
+    """Model-ready tensors of B frames (policy resolution h,w).
+
+    rgb: B,3,h,w float in [0,1]. depth: B,h,w m. mask_object, mask_target: B,h,w bool (possibly augmented).
+    imap: B,C,h,w intrinsics map. field: B,4,h,w label m (None at inference). loss_mask: B,h,w bool = label
+    validity on the (augmented) object mask (None at inference).
+    """
+
+    rgb: torch.Tensor
+    depth: torch.Tensor
+    mask_object: torch.Tensor
+    mask_target: torch.Tensor
+    imap: torch.Tensor
+    field: torch.Tensor | None = None
+    loss_mask: torch.Tensor | None = None
+
+    def to(self, device: torch.device) -> "Batch":
+        return Batch(**{k: (v.to(device, non_blocking=True) if v is not None else None)
+                        for k, v in self.__dict__.items()})
+
+    def __len__(self) -> int:
+        return int(self.rgb.shape[0])
+
+
+def make_batch(rgb: np.ndarray, depth: np.ndarray, mask_object: np.ndarray, mask_target: np.ndarray,
+               imap: np.ndarray, field: np.ndarray | None = None, valid: np.ndarray | None = None) -> Batch:
+    """Numpy frames (B,h,w,3 uint8 / B,h,w / B,C,h,w / B,4,h,w) -> :class:`Batch`."""
+    t = torch.from_numpy
+    mo = t(np.ascontiguousarray(mask_object, dtype=bool))
+    return Batch(
+        rgb=t(np.ascontiguousarray(rgb.transpose(0, 3, 1, 2))).float() / 255.0,
+        depth=t(np.ascontiguousarray(depth, dtype=np.float32)),
+        mask_object=mo,
+        mask_target=t(np.ascontiguousarray(mask_target, dtype=bool)),
+        imap=t(np.ascontiguousarray(imap, dtype=np.float32)),
+        field=None if field is None else t(np.ascontiguousarray(field, dtype=np.float32)),
+        loss_mask=None if valid is None else t(np.ascontiguousarray(valid, dtype=bool)) & mo,
+    )
+
+
+class FrameBatcher:
+    """Batches of a :class:`FrameSet` (intrinsics maps computed per batch from each frame's K)."""
+
+    def __init__(self, fs: FrameSet, variant: str, f_ref: float):
+        self.fs, self.variant, self.f_ref = fs, variant, float(f_ref)
+
+    def batch(self, indices: np.ndarray, augment: AugmentConfig | None = None,
+              rngs: Sequence[np.random.Generator] | None = None) -> Batch:
+        """Frames ``indices``; augmented with ``augment`` (one rng per frame) when given."""
+        fs, idx = self.fs, np.asarray(indices, np.int64)
+        rgb, mo, mt = fs.rgb[idx], fs.mask_object[idx], fs.mask_target[idx]
+        if augment is not None:
+            if rngs is None or len(rngs) != len(idx):
+                raise ValueError("augmented batches need one rng per frame")
+            rgb, mo, mt = rgb.copy(), mo.copy(), mt.copy()
+            for j, rng in enumerate(rngs):
+                rgb[j], mo[j], mt[j] = augment_frame(rgb[j], mo[j], mt[j], rng, augment)
+        imap = intrinsics_channels(fs.K[idx], fs.hw, self.variant, self.f_ref)
+        return make_batch(rgb, fs.depth[idx], mo, mt, imap, fs.field[idx], fs.valid[idx])
+
+    def train_batch(self, step: int, batch_size: int, rank: int, world: int, seed: int,
+                    augment: AugmentConfig) -> Batch:
+        """The augmented batch of training step ``step`` on rank ``rank`` (stateless: resumable)."""
+        pos = step_positions(step, batch_size, rank, world)
+        idx = positions_to_indices(pos, len(self.fs), seed)
+        return self.batch(idx, augment, [augment_rng(seed, p) for p in pos])

@@ -1,0 +1,226 @@
+"""The motion-field policy network: the dual-head U-Net of the estimator (``estimator.unet.UNet``) with a
+Gaussian (direct regression) or a DDIM diffusion head, and the scaling inside.
+
+Callers pass and get metres (:class:`PolicyModel`): a :class:`~motionfield.policy.data.Batch` of segmented RGBD
+frames in, the motion field ``B,4,h,w = [Z, dX, dY, dZ]`` on the object mask out.
+
+Input channels (``encode_obs``): rgb - 0.5 on the union of the object and target masks (3), relative depth
+``(depth - z_ref) / depth_scale`` where measured on the masks (1), depth-measured flag (1), object mask (1),
+target mask (1), absolute depth ``(z_ref - depth_offset) / abs_depth_scale`` (1), intrinsics map (0-4).
+The field in normalised units ("x0", 4 channels): depth residual on the relative input depth, motion /
+motion_scale; zero off the object mask.
+
+Heads (registry ``HEADS``):
+- ``gaussian``: the U-Net maps the observation to x0 directly; loss = masked Huber (paper Eq. L_pi).
+- ``diffusion``: DDIM (``diffusers.DDIMScheduler``); the U-Net sees the observation and the noisy x_t,
+  conditioned on t; with ``masked_noise`` the noise (and every reverse-step sample) is zero off the object mask.
+  ``prediction = sample``: the U-Net outputs x0 and the same masked Huber loss applies (paper Eq. L_pi);
+  ``epsilon``: it outputs the noise, loss = masked Huber on the noise.
+"""
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+import torch
+from torch import nn
+from torch.nn import functional as F
+
+from motionfield.estimator.unet import UNet
+from motionfield.geometry import INTRINSICS_MAP_CHANNELS
+from motionfield.label.registry import Registry
+from motionfield.policy.config import PolicyConfig
+from motionfield.policy.data import Batch, Normalizer
+
+HEAD_OUTPUTS = {"depth": 1, "motion": 3}
+FIELD_CHANNELS = 4
+OBS_BASE_CHANNELS = 8  # rgb 3, rel depth, depth flag, object mask, target mask, abs depth
+
+
+def obs_channels(cfg: PolicyConfig) -> int:
+    return OBS_BASE_CHANNELS + INTRINSICS_MAP_CHANNELS[cfg.intrinsics_map]
+
+
+# ---------------------------------------------------------------------------------------------- scaling
+class Encoded:
+    """Network input of a batch and what (de)normalising the field needs.
+
+    x: B,C,h,w observation channels. z_ref: B median object depth (m). base: B,1,h,w relative input depth
+    (0 where not measured). mask: B,1,h,w float object mask (where the field lives).
+    """
+
+    def __init__(self, x: torch.Tensor, z_ref: torch.Tensor, base: torch.Tensor, mask: torch.Tensor):
+        self.x, self.z_ref, self.base, self.mask = x, z_ref, base, mask
+
+
+def encode_obs(b: Batch, norm: Normalizer, clip: float) -> Encoded:
+    """Observation channels of a batch (see module docstring)."""
+    mo, mt = b.mask_object.bool(), b.mask_target.bool()
+    union = mo | mt
+    measured = b.depth > 0
+    B = b.depth.shape[0]
+    nan = torch.full_like(b.depth, float("nan"))
+    z_obj = torch.nanmedian(torch.where(mo & measured, b.depth, nan).reshape(B, -1), dim=1).values
+    z_tgt = torch.nanmedian(torch.where(mt & measured, b.depth, nan).reshape(B, -1), dim=1).values
+    z_ref = torch.where(torch.isfinite(z_obj), z_obj,
+                        torch.where(torch.isfinite(z_tgt), z_tgt, torch.full_like(z_obj, norm.depth_offset_m)))
+    dmask = union & measured
+    rel = torch.where(dmask, (b.depth - z_ref[:, None, None]) / norm.depth_scale_m, torch.zeros_like(b.depth))
+    rel = rel.clamp(-clip, clip)
+    absd = ((z_ref - norm.depth_offset_m) / norm.abs_depth_scale_m).clamp(-clip, clip)
+    u = union[:, None].float()
+    x = torch.cat([(b.rgb - 0.5) * u, rel[:, None], dmask[:, None].float(), mo[:, None].float(),
+                   mt[:, None].float(), absd[:, None, None, None].expand(-1, 1, *b.depth.shape[1:]),
+                   b.imap.to(b.rgb.dtype)], dim=1)
+    base = torch.where(mo & measured, rel, torch.zeros_like(rel))[:, None]
+    return Encoded(x=x, z_ref=z_ref, base=base, mask=mo[:, None].float())
+
+
+def encode_field(field: torch.Tensor, enc: Encoded, norm: Normalizer) -> torch.Tensor:
+    """Label field (B,4,h,w) m -> x0 (B,4,h,w) normalised, zero off the object mask."""
+    zr = enc.z_ref[:, None, None, None]
+    depth = (field[:, :1] - zr) / norm.depth_scale_m - enc.base
+    motion = field[:, 1:] / norm.motion_scale_m
+    return torch.cat([depth, motion], dim=1) * enc.mask
+
+
+def decode_field(x0: torch.Tensor, enc: Encoded, norm: Normalizer) -> torch.Tensor:
+    """x0 (B,4,h,w) normalised -> field (B,4,h,w) m, zero off the object mask."""
+    zr = enc.z_ref[:, None, None, None]
+    depth = zr + (x0[:, :1] + enc.base) * norm.depth_scale_m
+    motion = x0[:, 1:] * norm.motion_scale_m
+    return torch.cat([depth, motion], dim=1) * enc.mask
+
+
+def masked_huber(pred: torch.Tensor, target: torch.Tensor, mask: torch.Tensor, alpha: float,
+                 delta: float) -> dict[str, torch.Tensor]:
+    """Named loss terms: depth and motion masked Huber (means over the mask's pixels; motion summed over its 3
+    channels) and ``total = depth + alpha * motion`` (paper Eq. L_pi). pred, target B,4,h,w; mask B,h,w."""
+    m = mask[:, None].to(pred.dtype)
+    n = m.sum().clamp_min(1.0)
+    h = F.huber_loss(pred.float(), target.float(), reduction="none", delta=delta) * m
+    depth = h[:, :1].sum() / n
+    motion = h[:, 1:].sum() / n
+    return {"depth": depth, "motion": motion, "total": depth + alpha * motion}
+
+
+def _stack_outputs(out: dict[str, torch.Tensor]) -> torch.Tensor:
+    return torch.cat([out["depth"], out["motion"]], dim=1).float()
+
+
+# ------------------------------------------------------------------------------------------------- heads
+class PolicyHead(nn.Module, ABC):
+    """A way to turn the observation channels into the normalised field x0."""
+
+    def __init__(self, cfg: PolicyConfig, in_channels: int):
+        super().__init__()
+        self.cfg = cfg
+
+    @abstractmethod
+    def loss(self, enc: Encoded, x0: torch.Tensor, loss_mask: torch.Tensor,
+             generator: torch.Generator | None) -> dict[str, torch.Tensor]:
+        """Named loss terms (``total`` is optimised) of a training batch; x0 the normalised label."""
+
+    @abstractmethod
+    def sample(self, enc: Encoded, generator: torch.Generator | None) -> torch.Tensor:
+        """Predicted x0 (B,4,h,w), zero off the object mask; deterministic given the generator's state."""
+
+
+HEADS: Registry[PolicyHead] = Registry("policy head")
+
+
+@HEADS.register("gaussian")
+class GaussianHead(PolicyHead):
+    """Direct regression of x0 (the mean of a fixed-variance Gaussian)."""
+
+    def __init__(self, cfg: PolicyConfig, in_channels: int):
+        super().__init__(cfg, in_channels)
+        self.unet = UNet(in_channels, HEAD_OUTPUTS, cfg.model)
+
+    def loss(self, enc, x0, loss_mask, generator):
+        pred = _stack_outputs(self.unet(enc.x))
+        return masked_huber(pred, x0, loss_mask, self.cfg.loss.alpha, self.cfg.loss.huber_delta)
+
+    def sample(self, enc, generator):
+        return _stack_outputs(self.unet(enc.x)) * enc.mask
+
+
+def _randn(shape: tuple[int, ...], generator: torch.Generator | None, device: torch.device) -> torch.Tensor:
+    """Standard normal noise drawn on the generator's device (CPU generators: same numbers on every device)."""
+    gdev = generator.device if generator is not None else torch.device("cpu")
+    return torch.randn(shape, generator=generator, device=gdev).to(device)
+
+
+@HEADS.register("diffusion")
+class DiffusionHead(PolicyHead):
+    """DDIM over x0, conditioned on the observation (concatenated) and the timestep (U-Net time embedding)."""
+
+    def __init__(self, cfg: PolicyConfig, in_channels: int):
+        super().__init__(cfg, in_channels)
+        from diffusers import DDIMScheduler
+
+        d = cfg.diffusion
+        self.unet = UNet(in_channels + FIELD_CHANNELS, HEAD_OUTPUTS, cfg.model, time_embedding=True)
+        self.scheduler = DDIMScheduler(num_train_timesteps=d.train_steps, beta_schedule=d.beta_schedule,
+                                       clip_sample=d.clip_sample, prediction_type=d.prediction,
+                                       timestep_spacing=d.timestep_spacing, set_alpha_to_one=True)
+        self.register_buffer("alphas_cumprod", self.scheduler.alphas_cumprod.clone().float(), persistent=False)
+
+    def _noise_mask(self, enc: Encoded) -> torch.Tensor:
+        return enc.mask if self.cfg.diffusion.masked_noise else torch.ones_like(enc.mask)
+
+    def _denoise(self, enc: Encoded, x_t: torch.Tensor, t: torch.Tensor) -> torch.Tensor:
+        return _stack_outputs(self.unet(torch.cat([enc.x, x_t.to(enc.x.dtype)], dim=1), t))
+
+    def loss(self, enc, x0, loss_mask, generator):
+        B = x0.shape[0]
+        dev = x0.device
+        m = self._noise_mask(enc)
+        t = torch.randint(0, self.cfg.diffusion.train_steps, (B,), generator=generator,
+                          device=generator.device if generator is not None else "cpu").to(dev)
+        eps = _randn(tuple(x0.shape), generator, dev) * m
+        a = self.alphas_cumprod.to(dev)[t][:, None, None, None]
+        x_t = (a.sqrt() * x0 + (1.0 - a).sqrt() * eps) * m
+        out = self._denoise(enc, x_t, t)
+        target = x0 if self.cfg.diffusion.prediction == "sample" else eps
+        return masked_huber(out, target, loss_mask, self.cfg.loss.alpha, self.cfg.loss.huber_delta)
+
+    def sample(self, enc, generator):
+        B, _, h, w = enc.x.shape
+        m = self._noise_mask(enc)
+        x = _randn((B, FIELD_CHANNELS, h, w), generator, enc.x.device) * m
+        self.scheduler.set_timesteps(self.cfg.diffusion.inference_steps)
+        for t in self.scheduler.timesteps:
+            tt = torch.full((B,), int(t), device=enc.x.device, dtype=torch.long)
+            out = self._denoise(enc, x, tt)
+            x = self.scheduler.step(out, int(t), x).prev_sample.float() * m
+        return x * enc.mask
+
+
+# ------------------------------------------------------------------------------------------------- model
+class PolicyModel(nn.Module):
+    """Head + scaling. ``forward(batch, generator)`` -> loss terms (training, DDP-friendly);
+    ``predict(batch, generator)`` -> field B,4,h,w metres on the object mask."""
+
+    def __init__(self, cfg: PolicyConfig, norm: Normalizer):
+        super().__init__()
+        self.cfg, self.norm = cfg, norm
+        self.head = HEADS.get(cfg.head)(cfg, obs_channels(cfg))
+
+    @property
+    def device(self) -> torch.device:
+        return next(self.parameters()).device
+
+    def encode(self, batch: Batch) -> Encoded:
+        return encode_obs(batch, self.norm, self.cfg.norm.clip)
+
+    def forward(self, batch: Batch, generator: torch.Generator | None = None) -> dict[str, torch.Tensor]:
+        if batch.field is None or batch.loss_mask is None:
+            raise ValueError("training batches need field and loss_mask")
+        enc = self.encode(batch)
+        x0 = encode_field(batch.field, enc, self.norm)
+        return self.head.loss(enc, x0, batch.loss_mask, generator)
+
+    @torch.no_grad()
+    def predict(self, batch: Batch, generator: torch.Generator | None = None) -> torch.Tensor:
+        enc = self.encode(batch)
+        return decode_field(self.head.sample(enc, generator), enc, self.norm)
+

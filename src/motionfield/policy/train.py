@@ -1,0 +1,152 @@
+"""The policy training loop (one loop for every head): AdamW + warm-up/cosine, gradient clipping, EMA (stepped
+after every optimiser step, used for validation and saved), torchrun DDP, resume checkpoints, validation.
+
+Batches and diffusion noise are stateless functions of (seed, step, rank) (``data.FrameBatcher.train_batch``,
+:func:`step_generator`), so a run resumed from its checkpoint continues exactly as if never interrupted.
+"""
+from __future__ import annotations
+
+import contextlib
+import math
+import time
+from dataclasses import dataclass, field
+from typing import Any, Callable, Iterable
+
+import numpy as np
+import torch
+
+from motionfield.policy.config import OptimConfig, PolicyConfig
+from motionfield.policy.data import FrameBatcher
+from motionfield.policy.model import PolicyModel
+from motionfield.train_utils import EMA, DistInfo, ResumeStore, all_reduce_mean, warmup_cosine, wrap_ddp
+
+
+@dataclass
+class TrainHooks:
+    """What the loop reports to (MLflow, progress bar, tests). Only rank 0's hooks log."""
+
+    log_metrics: Callable[[dict[str, float], int], None] = lambda metrics, step: None
+    progress: Callable[[Iterable, int], Iterable] = lambda it, total: it
+    message: Callable[[str], None] = lambda text: None
+    on_step: Callable[[int], None] = lambda step: None  # after step `step` (1-based count) completed
+
+
+@dataclass
+class TrainOutcome:
+    ema: EMA
+    steps: int
+    resumed_from: int
+    wall_s: float
+    val: dict[str, float] = field(default_factory=dict)
+    val_pred: np.ndarray | None = None
+
+
+def total_steps(optim: OptimConfig, n_train: int, world: int) -> int:
+    """``optim.steps``, or ceil(epochs * frames / global batch) when steps is 0."""
+    if optim.steps > 0:
+        return optim.steps
+    return max(1, math.ceil(optim.epochs * n_train / (optim.batch_size * world)))
+
+
+def step_generator(seed: int, step: int, rank: int) -> torch.Generator:
+    """CPU generator of the diffusion timesteps / noise of one training step on one rank."""
+    return torch.Generator().manual_seed(int(np.random.SeedSequence([seed, 17, step, rank]).generate_state(1)[0]))
+
+
+def _autocast(cfg: PolicyConfig, device: torch.device):
+    if cfg.train.amp and device.type == "cuda":
+        return torch.autocast("cuda", dtype=torch.bfloat16)
+    return contextlib.nullcontext()
+
+
+@torch.no_grad()
+def validate(model: PolicyModel, batcher: FrameBatcher, indices: np.ndarray, batch_size: int,
+             seed: int) -> tuple[dict[str, float], np.ndarray]:
+    """Metrics of ``model`` (usually the EMA copy) on frames ``indices`` without augmentation, and the
+    predicted fields (N,4,h,w) m. Errors are over labeled object pixels, in millimetres:
+    motion_epe (mean / median of |F_motion - label|), depth_mae, zero_motion_epe (predicting no motion)."""
+    was = model.training
+    model.eval()
+    epe, dep, zero, preds = [], [], [], []
+    dev = model.device
+    try:
+        for i, s in enumerate(range(0, len(indices), batch_size)):
+            b = batcher.batch(indices[s:s + batch_size]).to(dev)
+            pred = model.predict(b, torch.Generator().manual_seed(int(seed) * 1009 + i)).float()
+            m = b.loss_mask
+            epe.append(torch.linalg.vector_norm(pred[:, 1:] - b.field[:, 1:], dim=1)[m].cpu())
+            dep.append((pred[:, 0] - b.field[:, 0]).abs()[m].cpu())
+            zero.append(torch.linalg.vector_norm(b.field[:, 1:], dim=1)[m].cpu())
+            preds.append(pred.cpu().numpy())
+    finally:
+        model.train(was)
+    e, d, z = (torch.cat(x).double() * 1000.0 for x in (epe, dep, zero))
+    metrics = {"val/motion_epe_mm": float(e.mean()), "val/motion_epe_median_mm": float(e.median()),
+               "val/depth_mae_mm": float(d.mean()), "val/zero_motion_epe_mm": float(z.mean()),
+               "val/epe_ratio_to_zero": float(e.mean() / z.mean().clamp_min(1e-9)), "val/frames": float(len(indices))}
+    return metrics, np.concatenate(preds)
+
+
+def _resume_state(step: int, model: PolicyModel, opt, sched, ema: EMA) -> dict[str, Any]:
+    return {"step": step, "model": model.state_dict(), "optimizer": opt.state_dict(),
+            "scheduler": sched.state_dict(), "ema": ema.state_dict()}
+
+
+def train_policy(model: PolicyModel, train: FrameBatcher, val: FrameBatcher | None, val_indices: np.ndarray,
+                 cfg: PolicyConfig, seed: int, dist: DistInfo, store: ResumeStore | None,
+                 hooks: TrainHooks | None = None) -> TrainOutcome:
+    """Train ``model`` (already on ``dist.device``) on ``train``; validate the EMA weights on ``val``.
+
+    Rank 0 writes the resume checkpoint every ``cfg.train.checkpoint_every_steps`` steps into ``store`` and
+    resumes from it when ``cfg.train.resume``; the caller clears the store once the result is saved.
+    """
+    hooks = hooks or TrainHooks()
+    o, t = cfg.optim, cfg.train
+    total = total_steps(o, len(train.fs), dist.world_size)
+    opt = torch.optim.AdamW(model.parameters(), lr=o.lr, betas=tuple(o.betas), weight_decay=o.weight_decay)
+    sched = torch.optim.lr_scheduler.LambdaLR(
+        opt, lambda s: warmup_cosine(s, total, o.warmup_steps, o.min_lr_ratio, o.schedule))
+    ema = EMA(model, o.ema_decay)
+    start = 0
+    if store is not None and t.resume:
+        state = store.load(map_location=dist.device)
+        if state is not None:
+            model.load_state_dict(state["model"])
+            opt.load_state_dict(state["optimizer"])
+            sched.load_state_dict(state["scheduler"])
+            ema.load_state_dict(state["ema"])
+            start = int(state["step"])
+            hooks.message(f"resumed from {store.path} at step {start}/{total}")
+    net = wrap_ddp(model, dist)
+    model.train()
+    val_metrics: dict[str, float] = {}
+    t0 = time.perf_counter()
+    for step in hooks.progress(range(start, total), total - start):
+        batch = train.train_batch(step, o.batch_size, dist.rank, dist.world_size, seed, cfg.augment)
+        with _autocast(cfg, dist.device):
+            terms = net(batch.to(dist.device), step_generator(seed, step, dist.rank))
+        opt.zero_grad(set_to_none=True)
+        terms["total"].backward()
+        gnorm = torch.nn.utils.clip_grad_norm_(model.parameters(), o.grad_clip if o.grad_clip > 0 else float("inf"))
+        opt.step()
+        sched.step()
+        ema.update(model)
+        done = step + 1
+        if done % t.log_every_steps == 0 or done == total:
+            logged = {f"train/{k}": float(all_reduce_mean(v.detach(), dist)) for k, v in terms.items()}
+            logged.update({"train/grad_norm": float(gnorm), "train/lr": float(sched.get_last_lr()[0])})
+            if dist.is_main:
+                hooks.log_metrics(logged, done)
+        if dist.is_main and store is not None and t.checkpoint_every_steps and done % t.checkpoint_every_steps == 0 \
+                and done < total:
+            store.save(_resume_state(done, model, opt, sched, ema))
+        if dist.is_main and val is not None and t.val_every_steps and done % t.val_every_steps == 0 and done < total:
+            m, _ = validate(ema.module, val, val_indices, t.val_batch_size, seed)
+            hooks.log_metrics(m, done)
+        hooks.on_step(done)
+    wall = time.perf_counter() - t0
+    val_pred = None
+    if dist.is_main and val is not None and len(val_indices):
+        val_metrics, val_pred = validate(ema.module, val, val_indices, t.val_batch_size, seed)
+        hooks.log_metrics(val_metrics, total)
+    return TrainOutcome(ema=ema, steps=total, resumed_from=start, wall_s=wall, val=val_metrics, val_pred=val_pred)

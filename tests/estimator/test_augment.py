@@ -1,0 +1,178 @@
+import numpy as np
+import pytest
+
+from motionfield.estimator import augment as A
+from motionfield.estimator.config import TRANSFORM_FIELDS, AugmentConfig
+from motionfield.estimator.data import EstimatorDataset
+
+
+def _aug():
+    return A.Augmenter(AugmentConfig())
+
+
+@pytest.mark.parametrize("name", TRANSFORM_FIELDS)
+def test_each_transform_keeps_shapes_is_seeded_and_stays_on_the_object(name, sample):
+    aug = _aug()
+    a = aug.apply_only(sample, name, np.random.default_rng(5)).observation()
+    b = aug.apply_only(sample, name, np.random.default_rng(5)).observation()
+    clean = aug.state(sample).observation()
+    for k in clean:
+        assert a[k].shape == clean[k].shape and a[k].dtype == clean[k].dtype, k
+        np.testing.assert_array_equal(a[k], b[k])
+        assert np.isfinite(a[k].astype(float)).all(), k
+    off = ~sample["mask"]
+    assert not a["depth"][off].any() and not a["flow"][:, off].any() and not a["valid"][off].any()
+    assert not (a["mask"] & off).any()                     # the input mask is a subset of the object
+    assert (a["depth"] >= 0).all()
+
+
+@pytest.mark.parametrize("name", TRANSFORM_FIELDS)
+def test_each_transform_changes_something(name, sample):
+    aug = _aug()
+    clean = aug.state(sample).observation()
+    changed = False
+    for seed in range(6):
+        o = aug.apply_only(sample, name, np.random.default_rng(seed)).observation()
+        changed |= any(not np.array_equal(o[k], clean[k]) for k in clean)
+    assert changed, name
+
+
+def test_clean_observation_is_the_exact_geometry(sample):
+    o = _aug().state(sample).observation()
+    m = sample["mask"]
+    assert o["valid"].sum() == m.sum()
+    np.testing.assert_allclose(o["flow"][2][m], (sample["depth1"] - sample["depth0"])[m], atol=1e-7)
+    np.testing.assert_array_equal(o["flow"][:2], sample["flow"])
+
+
+def test_holes_invalidate_tracks_and_dz_uses_noisy_depths(sample):
+    aug = _aug()
+    s = aug.state(sample)
+    s.depth0[10, :] = 0.0
+    s.depth1[:, 5] = 0.0
+    s.depth1[12, 12] += 0.01
+    o = s.observation()
+    assert not o["valid"][10].any() and not o["valid"][:, 5].any()
+    if o["valid"][12, 12]:
+        assert o["flow"][2, 12, 12] == pytest.approx(s.depth1[12, 12] - s.depth0[12, 12])
+
+
+def test_white_noise_sigma_and_native_pixel_scaling(sample):
+    cfg = AugmentConfig()
+    cfg.depth_white.log_scale = [1.0, 1.0]
+    cfg.flow_xy_white.log_scale = [1.0, 1.0]
+    aug = A.Augmenter(cfg)
+    s0 = aug.state(sample)
+    s = aug.apply_only(sample, "depth_white", np.random.default_rng(0))
+    m = sample["mask"]
+    assert np.std((s.depth0 - s0.depth0)[m]) == pytest.approx(cfg.depth_white.sigma_m, rel=0.15)
+    s = aug.apply_only(sample, "flow_xy_white", np.random.default_rng(0))
+    # 1 native px = fx_model / native_focal_px model px
+    expect = sample["K"][0, 0] / cfg.native_focal_px * cfg.flow_xy_white.sigma_px
+    assert np.std(s.flow - s0.flow) == pytest.approx(expect, rel=0.1)
+
+
+def test_mask_iterations_drop_the_configured_area(sample):
+    cfg = AugmentConfig()
+    c = cfg.depth_mask_iter
+    c.iters, c.area, c.p_zero = [1, 1], [0.1, 0.1], 1.0
+    s = A.Augmenter(cfg).apply_only(sample, "depth_mask_iter", np.random.default_rng(0))
+    m = sample["mask"]
+    assert (s.depth0[m] == 0).sum() == round(0.1 * m.sum())
+    c.p_zero = 0.0
+    s = A.Augmenter(cfg).apply_only(sample, "depth_mask_iter", np.random.default_rng(0))
+    shift = np.abs(s.depth0 - sample["depth0"])[m]
+    n = (shift > 1e-6).sum()
+    assert n == round(0.1 * m.sum()) and shift.max() <= c.shift_m[1] + 1e-6 and shift[shift > 1e-6].min() >= c.shift_m[0] - 1e-6
+
+
+def test_boundary_band_is_only_the_edge(sample):
+    s = A.Augmenter(AugmentConfig()).apply_only(sample, "depth_boundary", np.random.default_rng(0))
+    m = sample["mask"]
+    holes = m & (s.depth0 == 0)
+    assert holes.any()
+    from scipy import ndimage
+
+    interior = ndimage.binary_erosion(m, iterations=int(np.ceil(4 * sample["K"][0, 0] / 560.0)) + 1)
+    assert not (holes & interior).any()
+
+
+def test_track_dropout_and_subset_mask(sample):
+    cfg = AugmentConfig()
+    cfg.track_dropout.keep_frac = [0.1, 0.1]
+    s = A.Augmenter(cfg).apply_only(sample, "track_dropout", np.random.default_rng(0))
+    n = sample["mask"].sum()
+    assert s.valid.sum() == max(cfg.track_dropout.min_tracks, round(0.1 * n))
+    cfg.subset_mask.keep_frac = [0.5, 0.5]
+    for seed in range(4):  # both half-plane and blob modes
+        s = A.Augmenter(cfg).apply_only(sample, "subset_mask", np.random.default_rng(seed))
+        assert s.mask.sum() == round(0.5 * n) and not (s.mask & ~sample["mask"]).any()
+
+
+def test_disabled_and_prob_zero_transforms_do_nothing(sample):
+    cfg = AugmentConfig()
+    for name in TRANSFORM_FIELDS:
+        getattr(cfg, name).enabled = False
+    aug = A.Augmenter(cfg)
+    assert aug.names == []
+    cfg2 = AugmentConfig()
+    for name in TRANSFORM_FIELDS:
+        getattr(cfg2, name).prob = 0.0
+    clean = aug.state(sample).observation()
+    for a in (aug, A.Augmenter(cfg2)):
+        o = a(sample, np.random.default_rng(0)).observation()
+        for k in clean:
+            np.testing.assert_array_equal(o[k], clean[k])
+
+
+
+
+def test_smooth_field_unit_std_and_correlated():
+    f = A.smooth_field((64, 64), 6.0, np.random.default_rng(0))
+    assert f.std() == pytest.approx(1.0, rel=1e-4) and abs(f.mean()) < 1e-5
+    lag1 = np.corrcoef(f[:, :-1].ravel(), f[:, 1:].ravel())[0, 1]
+    assert lag1 > 0.9
+
+
+def test_dataset_noise_is_a_function_of_epoch_and_index(samples, est_cfg):
+    ds = EstimatorDataset(samples, est_cfg, seed=0)
+    a, b = ds[3], ds[3]
+    np.testing.assert_array_equal(a["depth"], b["depth"])
+    ds.set_epoch(1)
+    c = ds[3]
+    assert not np.array_equal(a["depth"], c["depth"]) or not np.array_equal(a["flow"], c["flow"])
+    val = EstimatorDataset(samples, est_cfg, seed=0, stream="val", fixed_epoch=0)
+    v0 = val[2]
+    val.set_epoch(5)
+    np.testing.assert_array_equal(v0["flow"], val[2]["flow"])
+    assert a["imap"].shape == (4, 32, 32) and a["K"].dtype == np.float64
+
+
+def test_transforms_run_in_a_fresh_random_order(sample):
+    aug = _aug()
+    calls: list[str] = []
+    for t in aug.transforms:
+        t.cfg.prob = 1.0
+        orig = t.__call__
+        t.__class__ = type(t.__class__.__name__, (t.__class__,),
+                           {"__call__": lambda self, s, rng, _o=orig: (calls.append(self.name), _o(s, rng))[1]})
+    orders = []
+    for seed in range(3):
+        calls.clear()
+        aug(sample, np.random.default_rng(seed))
+        orders.append(tuple(calls))
+    assert all(sorted(o) == sorted(aug.names) for o in orders) and len(set(orders)) == 3
+
+
+@pytest.mark.parametrize("persistent", [0.0, 1.0])
+def test_persistent_depth_artefacts_keep_dz(sample, persistent):
+    cfg = AugmentConfig()
+    c = cfg.depth_mask_iter
+    c.iters, c.area, c.p_zero, c.p_persistent = [1, 1], [0.2, 0.2], 0.0, persistent
+    aug = A.Augmenter(cfg)
+    o = aug.apply_only(sample, "depth_mask_iter", np.random.default_rng(1)).observation()
+    clean = aug.state(sample).observation()
+    moved = o["valid"] & (np.abs(o["depth"] - clean["depth"]) > 1e-4)
+    assert moved.sum() > 10
+    dz_err = np.abs(o["flow"][2] - clean["flow"][2])[moved]
+    assert (dz_err.max() < 1e-5) if persistent else (dz_err.min() > 0.02)

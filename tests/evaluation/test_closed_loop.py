@@ -1,0 +1,150 @@
+"""The control loop's pieces: field -> rigid motion -> gripper target (frame algebra), path deviation, holds."""
+import numpy as np
+import pytest
+
+from motionfield.evaluation.closed_loop import (SEGMENTERS, ClosedLoop, NoActionError, SimMaskSegmenter,
+                                                field_point_pairs, fit_object_motion, gripper_target,
+                                                path_deviation, scale_motion)
+from motionfield.evaluation.config import POLICY_SOURCES, SEGMENTER_NAMES, ControlConfig
+from motionfield.evaluation.pipeline import POLICY_SOURCES as POLICY_SOURCE_BUILDERS
+from motionfield.geometry import (depth_to_points, invert, make_K, make_T, random_se3, so3_exp,
+                                  transform_points)
+from motionfield.policy.policy import PolicyInputError
+
+
+def _box_depth(H=60, W=80, z=0.45):
+    """A tilted plane with a bump: depth (H,W) m and a mask of an object region."""
+    v, u = np.mgrid[0:H, 0:W].astype(np.float64)
+    depth = z + 0.0008 * (u - W / 2) + 0.0004 * (v - H / 2) + 0.02 * np.exp(-((u - 40) ** 2 + (v - 30) ** 2) / 80)
+    mask = (abs(u - 40) < 18) & (abs(v - 30) < 14)
+    return depth.astype(np.float32), mask
+
+
+def _field_of_motion(depth, mask, K, T_o):
+    P0 = depth_to_points(depth, K)
+    P1 = transform_points(T_o, P0)
+    field = np.zeros((4, *depth.shape), np.float32)
+    field[0][mask] = depth[mask]
+    field[1:, mask] = (P1 - P0)[mask].T
+    return field
+
+
+def _rand_pose(rng, trans=0.5):
+    return make_T(so3_exp(rng.normal(size=3)), rng.uniform(-trans, trans, 3))
+
+
+def test_registries_match_config_names():
+    assert sorted(POLICY_SOURCE_BUILDERS) == sorted(POLICY_SOURCES)
+    assert SEGMENTERS.names() == sorted(SEGMENTER_NAMES)
+
+
+def test_gripper_target_moves_every_object_point_by_the_camera_frame_motion():
+    """A known object motion T_o (camera frame) -> the gripper target whose rigidly held object has every surface
+    point where T_o puts it, checked point by point (independently of the T_a formula)."""
+    rng = np.random.default_rng(0)
+    for _ in range(20):
+        T_bc, T_bo, T_og = _rand_pose(rng), _rand_pose(rng), _rand_pose(rng, 0.05)
+        T_o = random_se3(rng, max_angle=0.3, max_trans=0.05)
+        T_bg = T_bo @ T_og
+        target = gripper_target(T_bg, T_bc, T_o)
+        T_bo_new = target @ invert(T_og)  # the object rides with the gripper
+        p_obj = rng.normal(scale=0.05, size=(10, 3))  # points in the object frame
+        seen_now = transform_points(invert(T_bc) @ T_bo, p_obj)  # camera frame
+        seen_next = transform_points(invert(T_bc) @ T_bo_new, p_obj)
+        np.testing.assert_allclose(seen_next, transform_points(T_o, seen_now), atol=1e-10)
+
+
+def test_fit_recovers_the_motion_of_a_field_with_outliers():
+    rng = np.random.default_rng(1)
+    K = make_K(90.0, 90.0, 39.5, 29.5)
+    depth, mask = _box_depth()
+    T_o = random_se3(rng, max_angle=0.05, max_trans=0.01)
+    field = _field_of_motion(depth, mask, K, T_o)
+    vs, us = np.nonzero(mask)
+    bad = rng.random(vs.size) < 0.25
+    field[1:, vs[bad], us[bad]] += rng.normal(scale=0.02, size=(3, int(bad.sum()))).astype(np.float32)
+    fit = fit_object_motion(field, mask, K, ControlConfig(max_points=800), rng)
+    np.testing.assert_allclose(fit.T_o, T_o, atol=2e-4)
+    assert fit.n_points == 800 and fit.n_inliers > 0.6 * fit.n_points
+
+
+def test_known_object_motion_through_the_field_gives_the_matching_gripper_target():
+    """Field of a known motion -> fit -> T_a -> target equals the gripper pose that realises the motion."""
+    rng = np.random.default_rng(2)
+    K = make_K(90.0, 90.0, 39.5, 29.5)
+    depth, mask = _box_depth()
+    T_bc = _rand_pose(rng)
+    T_bg = _rand_pose(rng)
+    T_o = random_se3(rng, max_angle=0.08, max_trans=0.02)
+    fit = fit_object_motion(_field_of_motion(depth, mask, K, T_o), mask, K, ControlConfig(), rng)
+    expected = T_bc @ T_o @ invert(T_bc) @ T_bg
+    np.testing.assert_allclose(gripper_target(T_bg, T_bc, fit.T_o), expected, atol=1e-6)
+
+
+def test_field_pairs_drop_pixels_without_depth_and_subsample():
+    K = make_K(90.0, 90.0, 39.5, 29.5)
+    depth, mask = _box_depth()
+    field = _field_of_motion(depth, mask, K, np.eye(4))
+    field[0, 30, :] = 0.0
+    P0, P1 = field_point_pairs(field, mask, K, 10_000, np.random.default_rng(0))
+    assert P0.shape[0] == int((mask & (field[0] > 0)).sum())
+    np.testing.assert_allclose(P0, P1)
+    P0s, _ = field_point_pairs(field, mask, K, 50, np.random.default_rng(0))
+    assert P0s.shape == (50, 3)
+
+
+def test_too_few_points_or_no_consensus_is_no_action():
+    rng = np.random.default_rng(3)
+    K = make_K(90.0, 90.0, 39.5, 29.5)
+    depth, mask = _box_depth()
+    tiny = np.zeros_like(mask)
+    tiny[30, 40:45] = True
+    with pytest.raises(NoActionError, match="min_points"):
+        fit_object_motion(_field_of_motion(depth, tiny, K, np.eye(4)), tiny, K, ControlConfig(), rng)
+    noise = _field_of_motion(depth, mask, K, np.eye(4))
+    noise[1:][:, mask] = rng.normal(scale=0.05, size=(3, int(mask.sum())))
+    with pytest.raises(NoActionError):
+        fit_object_motion(noise, mask, K, ControlConfig(min_inlier_frac=0.5), rng)
+
+
+def test_scale_motion_is_a_screw_power():
+    rng = np.random.default_rng(4)
+    T = random_se3(rng, max_angle=0.5, max_trans=0.1)
+    half = scale_motion(T, 0.5)
+    np.testing.assert_allclose(half @ half, T, atol=1e-12)
+    np.testing.assert_allclose(scale_motion(T, 1.0), T)
+
+
+def test_path_deviation_is_distance_to_nearest_path_point():
+    ref = np.stack([np.linspace(0, 1, 101), np.zeros(101), np.zeros(101)], axis=1)
+    pos = np.array([[0.5, 0.03, 0.0], [0.2, 0.0, -0.04], [1.2, 0.0, 0.0]])
+    np.testing.assert_allclose(path_deviation(pos, ref), [0.03, 0.04, 0.2], atol=1e-12)
+
+
+def test_sim_segmenter_gives_an_empty_target_when_the_task_has_none():
+    class Obs:
+        masks = {"object": np.ones((4, 5), bool)}
+
+    obj, tgt = SimMaskSegmenter("object", "target")(Obs())
+    assert obj.all() and tgt.shape == (4, 5) and not tgt.any()
+    with pytest.raises(KeyError, match="peg"):
+        SimMaskSegmenter("peg", "target")(Obs())
+
+
+def test_act_holds_when_the_policy_cannot_see_the_object():
+    class Blind:
+        def predict(self, obs, seed=0):
+            raise PolicyInputError("empty mask")
+
+    class Obs:
+        rgb = np.zeros((6, 8, 3), np.uint8)
+        depth = np.zeros((6, 8), np.float32)
+        masks = {"object": np.zeros((6, 8), bool)}
+        K = make_K(10.0, 10.0, 3.5, 2.5)
+        T_bc = np.eye(4)
+        T_bg = make_T(np.eye(3), [0.1, 0.2, 0.3])
+
+    loop = ClosedLoop(env=None, policy=Blind(), segmenter=SimMaskSegmenter(), control=ControlConfig())
+    target, out, status = loop.act(Obs(), Obs.T_bg, np.random.default_rng(0), 0)
+    assert status == "not_visible" and out is None
+    np.testing.assert_array_equal(target, Obs.T_bg)

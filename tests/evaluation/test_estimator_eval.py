@@ -1,0 +1,105 @@
+"""``eval_estimator``: the direct lifting on synthetic observations, SE(3) errors in the gripper frame, the stage."""
+from __future__ import annotations
+
+import json
+import shutil
+
+import numpy as np
+import pytest
+
+from motionfield import geometry as G
+from motionfield.evaluation.estimator_config import FitConfig
+from motionfield.evaluation.estimator_eval import direct_lift, fit_motion, noisy_video, pair_errors, reduction, \
+    run, summarize
+from motionfield.label.labelers import OracleLabeler, gt_object_motion
+from motionfield.simgen.shards import open_split
+from motionfield.stage import run_stage
+from motionfield.video import write_video
+from tests.estimator.fake import fake_sample, write_fake_dataset
+from tests.evaluation.synth import plate_video, smoke_checkpoint
+
+
+def test_direct_lift_is_exact_on_clean_observations_and_filters_big_dz():
+    s = fake_sample(np.random.default_rng(0), 32, 32)
+    m = s["mask"]
+    dz = np.where(m, s["depth1"] - s["depth0"], 0.0)
+    flow = np.concatenate([s["flow"], dz[None]]).astype(np.float32)
+    vis = s["visible"]
+    motion, ok = direct_lift(s["depth0"], flow, vis & m, s["K"], 0.1)
+    assert ok.sum() == (vis & m).sum()
+    np.testing.assert_allclose(motion[:, ok], s["motion"][:, ok], atol=1e-5)
+    flow[2][m] = 0.5
+    assert not direct_lift(s["depth0"], flow, vis & m, s["K"], 0.1)[1].any()
+
+
+def test_errors_are_expressed_in_the_gripper_frame():
+    v = plate_video(num_frames=3)
+    T_gt = gt_object_motion(v, "object", 0, 1)
+    T_cg = v.poses["gripper"][0]
+    assert pair_errors(T_gt, T_gt, T_cg) == pytest.approx((0.0, 0.0), abs=1e-9)
+    # a failed fit counts as "no motion": its translation error is the gripper-frame displacement of the gripper
+    tse, rot = pair_errors(None, T_gt, T_cg)
+    B = np.linalg.inv(T_cg) @ T_gt @ T_cg
+    assert tse == pytest.approx(float(np.sum((B[:3, 3] * 1000) ** 2)))
+    assert rot == pytest.approx(float(G.rotation_error_fro(np.eye(3), T_gt[:3, :3])))
+    # a small rotation error about the gripper: tiny translation error in the gripper frame, a large one in the
+    # camera frame (the 0.45 m lever arm); the rotation error is the same in both
+    Rs = G.make_T(G.so3_exp(np.array([0.0, 0.01, 0.0])), np.zeros(3))
+    T_off = T_cg @ Rs @ np.linalg.inv(T_cg) @ T_gt
+    tse_g, rot_g = pair_errors(T_off, T_gt, T_cg)
+    tse_c, rot_c = pair_errors(T_off, T_gt, np.eye(4))
+    assert rot_g == pytest.approx(rot_c) and tse_c > 10 * tse_g
+
+
+def test_fit_recovers_the_true_motion_from_the_oracle_field():
+    v = plate_video(num_frames=3)
+    lab = OracleLabeler().label(v, 0, 2, v.masks["object"][0], None, obj="object")
+    T = fit_motion(lab, v.K, FitConfig(), seed=0)
+    np.testing.assert_allclose(T, gt_object_motion(v, "object", 0, 2), atol=1e-6)
+    lab.valid[:] = False
+    assert fit_motion(lab, v.K, FitConfig(), seed=0) is None
+
+
+def test_summaries_reductions_and_noise():
+    rec = [{"object": o, "trans_sq_mm2": t, "rot_fro": r, "fit_ok": True, "points": 10}
+           for o, t, r in (("a", 1.0, 0.1), ("a", 3.0, 0.3), ("b", 8.0, 0.2))]
+    s = summarize(rec)
+    assert s["translation_mse"] == pytest.approx(4.0) and s["translation_mse_median"] == 3.0
+    assert s["per_object"]["a"]["rotation_fro"] == pytest.approx(0.2) and s["per_object"]["b"]["pairs"] == 1
+    assert reduction(1.0, 4.0) == 0.75
+    v = plate_video(num_frames=2)
+    n = noisy_video(v, 0.005, np.random.default_rng(0))
+    holes = v.depth == 0
+    assert (n.depth[holes] == 0).all() and 3e-3 < np.std((n.depth - v.depth)[~holes]) < 7e-3
+    assert noisy_video(v, 0.0, np.random.default_rng(0)) is v
+
+
+@pytest.mark.slow
+def test_eval_estimator_stage_writes_metrics_plots_and_ablation(tmp_path):
+    ckpt = smoke_checkpoint(tmp_path / "train")
+    write_fake_dataset(tmp_path / "data/simgen", {"train": 8, "val": 8, "test": 12}, H=32, W=32, per_shard=8)
+    assert len(open_split(tmp_path / "data/simgen", "test")) == 12
+    for k in range(2):
+        write_video(plate_video(num_frames=5, seed=k, name=f"wave{k}"), tmp_path / f"data/waving/wave{k}")
+    (tmp_path / "models/abl/full").mkdir(parents=True)
+    shutil.copy(ckpt, tmp_path / "models/abl/full/best.pt")
+    metrics = run_stage("eval_estimator", run, [
+        f"eval_estimator.checkpoint={ckpt}", "eval_estimator.ablation.models_dir=models/abl",
+        "eval_estimator.ablation.variants=[full]", "eval_estimator.robustness.std_mm=[0,10]",
+        "eval_estimator.synthetic.batch_size=5"], preset="smoke", root=tmp_path)
+    res = json.loads((tmp_path / "metrics/estimator.json").read_text())
+    w = res["waving"]
+    for m in ("direct", "estimator"):
+        assert w[m]["pairs"] == 8 and w[m]["translation_mse"] >= 0 and w[m]["rotation_fro"] >= 0
+        assert set(w[m]["per_object"]) == {"plate"}
+    assert w["translation_mse_reduction"] == pytest.approx(
+        1 - w["estimator"]["translation_mse"] / w["direct"]["translation_mse"])
+    assert metrics["waving.translation_mse_reduction"] == pytest.approx(w["translation_mse_reduction"])
+    assert res["synthetic"]["samples"]["count"] == 12
+    assert res["synthetic"]["direct"]["motion_coverage"] < 1.0
+    assert res["robustness"]["std_mm"] == [0.0, 10.0] and len(res["robustness"]["direct"]["translation_mse"]) == 2
+    assert res["ablation"]["full"]["waving_translation_mse"] == pytest.approx(w["estimator"]["translation_mse"])
+    plots = tmp_path / "metrics/estimator_plots"
+    for f in ("waving_errors.csv", "robustness.csv", "ablation.csv", "synthetic.csv", "errors.png",
+              "robustness.png", "ablation.png", "side_by_side.png", "waving_pairs.csv"):
+        assert (plots / f).is_file(), f

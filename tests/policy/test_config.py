@@ -1,0 +1,63 @@
+import pytest
+
+from motionfield.config import ConfigError, load, validate
+from motionfield.policy.config import HEAD_NAMES, PolicyConfig, model_dir
+
+
+def test_head_names_match_registry():
+    from motionfield.policy.model import HEADS
+
+    assert sorted(HEAD_NAMES) == HEADS.names()
+
+
+@pytest.mark.parametrize("preset", ["smoke", "tiny", "paper"])
+def test_presets_validate_with_every_variant(preset):
+    p = load(preset=preset).policy
+    assert p.height % p.model.multiple == 0 and p.width % p.model.multiple == 0
+    for v in p.variants:
+        validate({"policy": {"variant": v, **_as_dict(p, drop=("variant",))}}).policy.effective()
+
+
+def _as_dict(p, drop=()):
+    from motionfield.config import to_dict
+
+    return {k: v for k, v in to_dict(p).items() if k not in drop}
+
+
+def test_variant_overrides_apply_and_name_the_folder():
+    p = PolicyConfig(variant="no_masked_noise", task="push")
+    e = p.effective()
+    assert p.diffusion.masked_noise and not e.diffusion.masked_noise
+    assert e.variant == "no_masked_noise"
+    assert e.model_dir() == model_dir("models/policy", "push", "estimator", "diffusion", "no_masked_noise")
+    assert e.model_dir() == "models/policy/push/estimator/diffusion-no_masked_noise"
+    nm = PolicyConfig(variant="no_mask_aug").effective()
+    assert nm.augment.mask is False and nm.diffusion.masked_noise
+
+
+@pytest.mark.parametrize("policy, needle", [
+    ({"head": "vae"}, "policy.head='vae'"),
+    ({"variant": "nope"}, "policy.variant='nope'"),
+    ({"height": 50}, "policy.height/width"),
+    ({"diffusion": {"inference_steps": 0}}, "policy.diffusion.inference_steps=0"),
+    ({"optim": {"epochs": 3}}, "policy.optim.steps"),
+    ({"augment": {"mask_prob": 1.5}}, "policy.augment.mask_prob=1.5"),
+    ({"variants": {"bad": ["diffusion.nonsense=1"]}}, "unknown key policy.diffusion.nonsense"),
+    ({"variants": {"bad": ["task=push"]}}, "cannot change"),
+    ({"optim": {"lr": "fast"}}, "policy.optim.lr"),
+    ({"nonsense": 1}, "policy.nonsense"),
+])
+def test_bad_values_fail_with_one_line(policy, needle):
+    with pytest.raises(ConfigError) as e:
+        validate({"policy": policy})
+    assert needle in str(e.value) and "\n" not in str(e.value)
+
+
+def test_command_line_variant_definition():
+    cfg = load(["policy.variant=slow", "+policy.variants.slow=['optim.lr=1e-5']"], preset="smoke")
+    assert cfg.policy.effective().optim.lr == pytest.approx(1e-5)
+
+
+def test_full_variant_is_identity():
+    p = PolicyConfig()
+    assert p.effective() is p and p.model_name == "diffusion"

@@ -1,0 +1,143 @@
+"""The train_policy stage on synthetic labeled videos: outputs, Policy.load / predict, resume after a kill."""
+import json
+from functools import partial
+
+import numpy as np
+import pytest
+import torch
+
+from motionfield.label.dataset import LabelFormatError
+from motionfield.policy import Observation, Policy, PolicyInputError
+from motionfield.policy.pipeline import run
+from motionfield.policy.train import TrainHooks
+from motionfield.stage import run_stage
+from motionfield.train_utils import CheckpointFileError
+from tests.policy import fake
+
+TASK, LABELER = "push", "oracle"
+
+
+def _overrides(**kw):
+    base = {"policy.task": TASK, "policy.labeler": LABELER, **kw}
+    return [f"{k}={v}" for k, v in base.items()]
+
+
+@pytest.fixture(scope="module")
+def trained(tmp_path_factory):
+    """Root with a synthetic dataset and both heads trained on it (smoke preset)."""
+    root = tmp_path_factory.mktemp("policy")
+    fake.write_dataset(root, TASK, LABELER, videos=5, frames=8)
+    metrics = {h: run_stage("train_policy", run, _overrides(**{"policy.head": h}), root=root)
+               for h in ("gaussian", "diffusion")}
+    return root, metrics
+
+
+def _obs(lv, t=0):
+    return Observation(rgb=lv.rgb[t], depth=lv.depth[t], mask_object=lv.mask_object[t],
+                       mask_target=lv.mask_target[t], K=lv.K)
+
+
+@pytest.mark.parametrize("head", ["gaussian", "diffusion"])
+def test_stage_writes_a_self_describing_policy(trained, head):
+    root, metrics = trained
+    out = root / "models" / "policy" / TASK / LABELER / head
+    assert sorted(p.name for p in out.iterdir()) == ["metrics.json", "policy.pt"]
+    m = json.loads((out / "metrics.json").read_text())
+    assert m == pytest.approx(metrics[head])
+    assert m["val/videos"] == 1 and m["train/steps"] == 30
+    assert m["val/motion_epe_mm"] < m["val/zero_motion_epe_mm"]  # it learned something
+    assert not (root / "models" / "policy_resume").exists() or not any((root / "models" / "policy_resume").rglob("*.pt"))
+    policy = Policy.load(out)
+    assert policy.cfg.head == head and policy.meta["task"] == TASK and len(policy.meta["val_videos"]) == 1
+
+
+@pytest.mark.parametrize("head", ["gaussian", "diffusion"])
+def test_predict_at_the_observation_resolution(trained, head):
+    root, _ = trained
+    policy = Policy.load(root / "models" / "policy" / TASK / LABELER / head)
+    lv = fake.make_video("test", 99, frames=2)
+    obs = _obs(lv)
+    out = policy.predict(obs, seed=3)
+    assert out.field.shape == (4, fake.H, fake.W) and out.field.dtype == np.float32
+    assert (out.mask == obs.mask_object).all()
+    assert (out.field[:, ~out.mask] == 0).all() and np.isfinite(out.field).all()
+    z = out.field[0, out.mask]
+    assert np.abs(z - fake.Z_OBJ).max() < 0.05  # depth in metres near the object's
+    np.testing.assert_array_equal(out.field, policy.predict(obs, seed=3).field)  # deterministic
+    # Any resolution: a 2x upsampled observation gives the same field (up to resampling) at 2x.
+    up = lambda a: np.repeat(np.repeat(a, 2, axis=0), 2, axis=1)
+    K2 = obs.K.copy()
+    K2[:2] *= 2
+    K2[:2, 2] += 0.5
+    big = policy.predict(Observation(up(obs.rgb), up(obs.depth), up(obs.mask_object), up(obs.mask_target), K2),
+                         seed=3)
+    assert big.field.shape == (4, 2 * fake.H, 2 * fake.W)
+    m = out.mask & (big.mask[::2, ::2])
+    assert np.abs(big.field[1:, ::2, ::2][:, m] - out.field[1:, m]).mean() < 0.5 * np.abs(out.field[1:, m]).mean() + 1e-4
+
+
+def test_predict_rejects_bad_observations(trained):
+    root, _ = trained
+    policy = Policy.load(root / "models" / "policy" / TASK / LABELER / "gaussian")
+    lv = fake.make_video("test", 98, frames=1)
+    obs = _obs(lv)
+    with pytest.raises(PolicyInputError, match="empty"):
+        policy.predict(Observation(obs.rgb, obs.depth, np.zeros_like(obs.mask_object), obs.mask_target, obs.K))
+    with pytest.raises(PolicyInputError, match="rgb"):
+        policy.predict(Observation(obs.rgb[:10], obs.depth, obs.mask_object, obs.mask_target, obs.K))
+
+
+def test_bad_checkpoint_and_missing_labels_name_the_file(tmp_path):
+    bad = tmp_path / "policy.pt"
+    bad.write_bytes(b"not a checkpoint")
+    with pytest.raises(CheckpointFileError, match=str(bad)):
+        Policy.load(bad)
+    torch.save({"format": "something.else"}, bad)
+    with pytest.raises(CheckpointFileError, match="not a policy checkpoint"):
+        Policy.load(bad)
+    with pytest.raises(FileNotFoundError):
+        Policy.load(tmp_path / "nothing")
+    with pytest.raises(LabelFormatError, match="data/labels/push/oracle"):
+        run_stage("train_policy", run, _overrides(), root=tmp_path)
+
+
+class _Killed(Exception):
+    pass
+
+
+def _kill_at(step):
+    def hook(done):
+        if done == step:
+            raise _Killed(step)
+    return hook
+
+
+def test_resume_after_a_kill_continues_exactly(tmp_path):
+    """Kill after step 15 (resume checkpoint at 10), re-run: resumes at 10 and ends with the same weights as an
+    uninterrupted run."""
+    fake.write_dataset(tmp_path, TASK, LABELER, videos=3, frames=6)
+    ov = _overrides(**{"policy.head": "diffusion", "policy.optim.steps": 20, "policy.train.figures": 0})
+    messages = []
+    with pytest.raises(_Killed):
+        run_stage("train_policy", partial(run, hooks=TrainHooks(on_step=_kill_at(15))), ov, root=tmp_path)
+    resume = list((tmp_path / "models" / "policy_resume").rglob("resume.pt"))
+    assert len(resume) == 1 and not (tmp_path / "models" / "policy" / TASK).exists()
+    run_stage("train_policy", partial(run, hooks=TrainHooks(message=messages.append)), ov, root=tmp_path)
+    assert any("at step 10/20" in m for m in messages)
+    assert not list((tmp_path / "models" / "policy_resume").rglob("resume.pt"))
+    resumed = Policy.load(tmp_path / "models" / "policy" / TASK / LABELER / "diffusion").model.state_dict()
+
+    fresh_root = tmp_path / "fresh"
+    fake.write_dataset(fresh_root, TASK, LABELER, videos=3, frames=6)
+    run_stage("train_policy", run, ov, root=fresh_root)
+    fresh = Policy.load(fresh_root / "models" / "policy" / TASK / LABELER / "diffusion").model.state_dict()
+    assert fresh.keys() == resumed.keys()
+    assert all(torch.equal(fresh[k], resumed[k]) for k in fresh)
+
+
+def test_variant_writes_its_own_folder_with_its_config(tmp_path):
+    fake.write_dataset(tmp_path, TASK, LABELER, videos=2, frames=4)
+    run_stage("train_policy", run, _overrides(**{"policy.variant": "no_masked_noise", "policy.optim.steps": 3,
+                                                 "policy.train.figures": 0}), root=tmp_path)
+    p = Policy.load(tmp_path / "models" / "policy" / TASK / LABELER / "diffusion-no_masked_noise")
+    assert p.cfg.diffusion.masked_noise is False and p.meta["variant"] == "no_masked_noise"

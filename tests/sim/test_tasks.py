@@ -1,0 +1,126 @@
+"""Every registered task: build, reset, the hand's demo and the robot's scripted solution succeed, doing nothing
+fails; observations have the documented shapes and no NaN; the robot's contacts act on the world."""
+import numpy as np
+import pytest
+
+from motionfield.sim.env import conjugate_step, make_task
+from motionfield.sim.tasks import TASKS
+
+
+def check_obs(obs, env):
+    h, w = env.cfg.camera.height, env.cfg.camera.width
+    assert obs.rgb.shape == (h, w, 3) and obs.rgb.dtype == np.uint8
+    assert obs.depth.shape == (h, w) and obs.depth.dtype == np.float32
+    assert obs.depth_clean.shape == (h, w) and np.isfinite(obs.depth).all() and np.isfinite(obs.depth_clean).all()
+    assert (obs.depth >= 0).all() and (obs.depth_clean > 0).all()          # the table fills the view
+    assert set(obs.masks) == set(env.task.relevant) == set(obs.poses)
+    for m in obs.masks.values():
+        assert m.shape == (h, w) and m.dtype == bool
+    for T in (*obs.poses.values(), obs.T_bg, obs.T_bc):
+        assert T.shape == (4, 4) and np.isfinite(T).all()
+    np.testing.assert_allclose(obs.T_bc, env.T_bc, atol=1e-7)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", sorted(TASKS))
+def test_task_demo_scripted_robot_and_idle(name, smoke_sim):
+    env = make_task(name, smoke_sim)
+    # the human demonstration succeeds
+    obs = env.reset(seed=1, agent="hand")
+    check_obs(obs, env)
+    seen = []
+    while not env.demo_done:
+        obs = env.step_demo()
+        seen.append(obs.masks["object"].any())
+    check_obs(obs, env)
+    assert env.success(), env.metrics()
+    assert np.mean(seen) > 0.5 and len(seen) + 1 == env.num_demo_frames
+    # the robot following the same path through step_to succeeds
+    env.reset(seed=1, agent="robot")
+    for k in range(1, env.num_demo_frames):
+        obs = env.step_to(env.demo_target(k / env.fps))
+    check_obs(obs, env)
+    assert env.success(), env.metrics()
+    # the gripper tracks its targets: the object follows the plan closely
+    err = np.linalg.norm(env.object_pose()[:3, 3] - env.plan.pose(env.time)[:3, 3])
+    assert err < 0.01, err
+    # doing nothing fails
+    env.reset(seed=1, agent="robot")
+    assert not env.success()
+    for _ in range(5):
+        env.step_to(env.holder_target())
+    assert not env.success(), env.metrics()
+    env.close()
+
+
+def test_episodes_are_deterministic_per_seed(smoke_sim):
+    env = make_task("push", smoke_sim)
+    runs = []
+    for _ in range(2):
+        frames = [env.reset(seed=7, agent="hand")]
+        for _ in range(4):
+            frames.append(env.step_demo())
+        runs.append(frames)
+    for a, b in zip(*runs):
+        np.testing.assert_array_equal(a.rgb, b.rgb)
+        np.testing.assert_array_equal(a.depth, b.depth)
+        np.testing.assert_array_equal(a.poses["box"], b.poses["box"])
+    other = env.reset(seed=8, agent="hand")
+    assert not np.array_equal(other.rgb, runs[0][0].rgb)
+    env.close()
+
+
+def test_hand_and_gripper_are_never_in_the_masks(smoke_sim):
+    env = make_task("rotate", smoke_sim)
+    for agent in ("hand", "robot"):
+        env.reset(seed=0, agent=agent)
+        w = env.world
+        holder_geoms = np.flatnonzero(w.model.geom_bodyid == w.holder)
+        assert len(holder_geoms) > 3 and (w._label_lut[holder_geoms + 1] == 0).all()
+    env.close()
+
+
+def test_robot_contacts_act_on_the_world(smoke_sim):
+    """A peg pressed onto the slot's rim next to the hole stops there; lined up with the hole it goes in."""
+    env = make_task("insert", smoke_sim)
+    env.reset(seed=2, agent="robot")
+    info, c = env.layout.info, env.task.cfg
+    top = c.slot_m[1]
+
+    def peg_pose(xy, z_bottom):
+        T = env.plan.pose(env.plan.duration)            # inserted pose (aligned yaw)
+        T = T.copy()
+        T[:2, 3] = xy
+        T[2, 3] = z_bottom + c.peg_m[1] / 2
+        return T
+
+    yaw = info["slot_yaw"]
+    rim = info["slot_xy"] + 0.025 * np.array([np.cos(yaw), np.sin(yaw)])   # on the wall, next to the hole
+    for z in np.linspace(top + 0.05, top - 0.03, 25):     # move above the rim, then push 3 cm "into" it
+        env.step_to(peg_pose(rim, z) @ env.T_og)
+    bottom = env.object_pose()[2, 3] - c.peg_m[1] / 2
+    assert bottom > top - 0.002, bottom                   # blocked by the rim (soft contact: < 2 mm)
+    assert not env.success()
+    lag = np.linalg.norm(env.holder_pose()[:3, 3] - env.holder_target()[:3, 3])
+    assert lag > 0.02                                     # the gripper stays behind its target instead
+    env.close()
+
+
+def test_conjugate_step_moves_gripper_with_the_object():
+    rng = np.random.default_rng(0)
+    from motionfield.geometry import random_se3
+    T_bc, T_o, T_bg, T_go = random_se3(rng, 1.0, 0.5, size=4)
+    T_bo = T_bg @ T_go
+    T_co = np.linalg.inv(T_bc) @ T_bo
+    new_bg = conjugate_step(T_bg, T_bc, T_o)
+    np.testing.assert_allclose(np.linalg.inv(T_bc) @ new_bg @ T_go, T_o @ T_co, atol=1e-9)
+
+
+def test_unknown_task_and_agent_fail_clearly(smoke_sim):
+    with pytest.raises(KeyError, match="unknown task 'fly'"):
+        make_task("fly", smoke_sim)
+    env = make_task("rotate", smoke_sim)
+    with pytest.raises(ValueError, match="agent='dog'"):
+        env.reset(0, agent="dog")
+    with pytest.raises(RuntimeError, match="reset"):
+        env.step_to(np.eye(4))

@@ -6,7 +6,8 @@ same run (a Python loop over hypotheses: one np.linalg.svd and one full scoring 
 best of several timing rounds of this thread's CPU time (numpy limited to one thread): the compute cost on one
 core, robust to a shared machine; wall-clock figures are printed too.
 
-    .venv/bin/python benchmarks/se3_fit.py [--n 4096] [--iters 64] [--outliers 0.3] [--rounds 7]
+    .venv/bin/python benchmarks/se3_fit.py [--n 4096] [--iters 64] [--outliers 0.3] [--rounds 25]
+                                           [--score-points 256] [--refit-rounds 3]
 """
 from __future__ import annotations
 
@@ -108,16 +109,19 @@ def main() -> None:
     ap.add_argument("--n", type=int, default=4096, help="corresponding points per fit")
     ap.add_argument("--iters", type=int, default=64, help="RANSAC hypotheses per fit")
     ap.add_argument("--outliers", type=float, default=0.3, help="fraction of gross outliers")
-    ap.add_argument("--rounds", type=int, default=7, help="timing rounds (best one reported)")
+    ap.add_argument("--rounds", type=int, default=25, help="short timing rounds (the best one is reported)")
+    ap.add_argument("--score-points", type=int, default=256, help="ransac_kabsch preemptive subset size")
+    ap.add_argument("--refit-rounds", type=int, default=3, help="ransac_kabsch inlier refit rounds (max)")
     args = ap.parse_args()
+    opts = dict(iters=args.iters, score_points=args.score_points, refit_rounds=args.refit_rounds)
 
     problems = make_problems(args.n, args.outliers, count=16)
     methods = {
-        "ransac_kabsch": lambda P, Q, s: ransac_kabsch(P, Q, iters=args.iters, rng=s),
-        "ransac_kabsch_full_scoring": lambda P, Q, s: ransac_kabsch(P, Q, iters=args.iters, rng=s, score_points=0),
+        "ransac_kabsch": lambda P, Q, s: ransac_kabsch(P, Q, rng=s, **opts),
+        "ransac_kabsch_full_scoring": lambda P, Q, s: ransac_kabsch(P, Q, rng=s, **{**opts, "score_points": 0}),
         "naive": lambda P, Q, s: naive_ransac_kabsch(P, Q, iters=args.iters, rng=s),
     }
-    fits_per_round = {"ransac_kabsch": 200, "ransac_kabsch_full_scoring": 50, "naive": 20}
+    fits_per_round = {"ransac_kabsch": 50, "ransac_kabsch_full_scoring": 20, "naive": 5}
     cpu, wall = {}, {}
     with threadpool_limits(limits=1):
         for name, fit in methods.items():

@@ -169,3 +169,40 @@ def test_ransac_errors():
         ransac_kabsch(P, rng.uniform(-1, 1, (100, 3)), min_inliers=50)
     with pytest.raises(GeometryError, match=r"\(N, 3\)"):
         ransac_kabsch(P[None], P[None])
+
+
+@settings(max_examples=30, deadline=None)
+@given(seeds, st.sampled_from([0.0, 1e-3, 0.3, None]))
+def test_closed_form_minimal_solver_equals_svd_kabsch(seed, noise):
+    """RANSAC's closed-form 3-point solver is exactly Kabsch (incl. the reflection case), only faster."""
+    from motionfield.geometry.fit import _kabsch_batch, _kabsch_triplets
+
+    rng = np.random.default_rng(seed)
+    P3 = rng.normal(size=(64, 3, 3))
+    if noise is None:  # unrelated triangles: half of them need the reflection branch
+        Q3 = rng.normal(size=(64, 3, 3))
+    else:
+        Q3 = transform_points(random_se3(rng, np.pi, 1.0, size=64), P3) + rng.normal(0, noise, P3.shape)
+    mp, mq = rng.normal(size=3), rng.normal(size=3)  # the solver works in frames centred at mp / mq
+    R, t, ok = _kabsch_triplets(P3, Q3, mp, mq)
+    R_svd, t_svd, ok_svd = _kabsch_batch(P3 - mp, Q3 - mq, None)
+    assert ok.all() and ok_svd.all()
+    np.testing.assert_allclose(R, R_svd, atol=1e-9)
+    np.testing.assert_allclose(t, t_svd, atol=1e-9)
+    np.testing.assert_allclose(np.linalg.det(R), 1.0, atol=1e-12)
+    line = np.stack([np.zeros(3), np.ones(3), 2 * np.ones(3)])[None]
+    assert not _kabsch_triplets(line, line, mp, mq)[2].any()
+    assert not _kabsch_triplets(np.zeros((1, 3, 3)), line, mp, mq)[2].any()
+
+
+def test_sample_triplets_distinct_and_uniform():
+    from motionfield.geometry.fit import _sample_triplets
+
+    rng = np.random.default_rng(0)
+    for n in (3, 4, 7, 5000):
+        idx = _sample_triplets(rng, n, 2000)
+        assert idx.min() >= 0 and idx.max() < n
+        s = np.sort(idx, axis=1)
+        assert np.all(s[:, 0] < s[:, 1]) and np.all(s[:, 1] < s[:, 2])
+    _, counts = np.unique(np.sort(_sample_triplets(rng, 4, 40000), axis=1), axis=0, return_counts=True)
+    assert len(counts) == 4 and np.all(np.abs(counts / 10000 - 1) < 0.05)

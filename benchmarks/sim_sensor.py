@@ -1,7 +1,7 @@
 """How real the simulated depth sensor is: the figures DESIGN.md sec. 11 gives for a real RealSense recording of a
 static small block at ~0.53 m (640x480), measured the same way on the simulator; optionally the README picture.
 
-    python benchmarks/sim_sensor.py [--frames 20] [--png docs/img/sim_depth.png]
+    python benchmarks/sim_sensor.py [--frames 20] [--png docs/img/sim_depth.png] [--gallery docs/img/sim_tasks.png]
 
 Real D435 (DESIGN sec. 11): interior |error| median 1 mm, p90 2 mm, p99 4 mm; frame-to-frame dz std ~2 mm; ~10%
 of the object's pixels read 0 (15% in a 3-pixel edge band); edge pixels: p99 deviation ~10 cm, ~1.5% > 1 cm off.
@@ -77,7 +77,7 @@ def picture(path: str) -> None:
     from motionfield.sim.env import make_task
 
     cfg = SimConfig()
-    cfg.camera.width, cfg.camera.height = 320, 240
+    cfg.camera.width, cfg.camera.height = 256, 192
     env = make_task("rotate", cfg)
     env.reset(seed=3, agent="hand")
     obs = None
@@ -90,17 +90,49 @@ def picture(path: str) -> None:
         err_rgb = colorize(np.nan_to_num(err), -0.01, 0.01, cmap="coolwarm", mask=o.depth > 0)
         rows.append([o.rgb, colorize(o.depth_clean, lo, hi, cmap="turbo"),
                      colorize(o.depth, lo, hi, cmap="turbo", mask=o.depth > 0), err_rgb])
-    import imageio.v2 as imageio
+    from PIL import Image
 
+    grid = Image.fromarray(image_grid(rows)).quantize(colors=256, method=Image.Quantize.MEDIANCUT,
+                                                      dither=Image.Dither.NONE)   # ~4x smaller file
     with atomic_path(path) as tmp:
-        imageio.imwrite(tmp, image_grid(rows), format="png")
+        grid.save(tmp, format="PNG", optimize=True)
     env.close()
+
+
+def gallery(path: str) -> None:
+    """The five tasks mid-demonstration: the human hand (top row) and the robot gripper (bottom row)."""
+    import numpy as np
+    from PIL import Image
+
+    from motionfield.io import atomic_path
+    from motionfield.media import image_grid
+    from motionfield.sim.config import SimConfig
+    from motionfield.sim.env import make_task
+    from motionfield.sim.tasks import TASKS
+
+    cfg = SimConfig()
+    cfg.camera.width, cfg.camera.height = 224, 168
+    rows: list[list[np.ndarray]] = [[], []]
+    for name in TASKS:
+        env = make_task(name, cfg)
+        for row, agent in zip(rows, ("hand", "robot")):
+            env.reset(seed=1, agent=agent)
+            stop = int(0.6 * env.num_demo_frames)
+            for k in range(1, stop + 1):
+                obs = env.step_demo() if agent == "hand" else env.step_to(env.demo_target(k / env.fps))
+            row.append(obs.rgb)
+        env.close()
+    img = Image.fromarray(image_grid(rows)).quantize(colors=256, method=Image.Quantize.MEDIANCUT,
+                                                     dither=Image.Dither.NONE)
+    with atomic_path(path) as tmp:
+        img.save(tmp, format="PNG", optimize=True)
 
 
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--frames", type=int, default=20)
-    ap.add_argument("--png", default="", help="also write the README picture here")
+    ap.add_argument("--png", default="", help="also write the clean-vs-sensor depth picture here")
+    ap.add_argument("--gallery", default="", help="also write the task gallery picture here")
     args = ap.parse_args(argv)
     import motionfield  # noqa: F401  (MUJOCO_GL before mujoco)
     from motionfield.sim.config import SimConfig
@@ -112,6 +144,9 @@ def main(argv: list[str] | None = None) -> int:
     if args.png:
         picture(args.png)
         print(f"# wrote {args.png}", file=sys.stderr)
+    if args.gallery:
+        gallery(args.gallery)
+        print(f"# wrote {args.gallery}", file=sys.stderr)
     for k, v in figures.items():
         print(f"{k}: {v:.3f} {'mm' if k.endswith('_mm') else ('m' if k.endswith('_m') else 'fraction')}")
     return 0

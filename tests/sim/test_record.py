@@ -46,7 +46,7 @@ def test_record_demos_stage(tmp_path):
     manifest = json.loads((folder / "manifest.json").read_text())
     assert manifest["task"] == "push" and len(manifest["episodes"]) == 1
     v = read_video(folder / manifest["episodes"][0]["name"])
-    assert v.meta["success"] and set(v.masks) == {"object", "box", "target"} and v.depth_clean is not None
+    assert v.meta["success"] and set(v.masks) == {"object", "box", "goal", "target"} and v.depth_clean is not None
     assert v.T_bc is not None and v.fps == 10.0
     assert not [p for p in (tmp_path / "data/demos").iterdir() if p.name.startswith(".")]   # no temp left
 
@@ -64,3 +64,25 @@ def test_record_waving_stage(tmp_path):
     np.testing.assert_allclose(T_go, np.broadcast_to(T_go[0], T_go.shape), atol=1e-6)
     # and it moves
     assert np.linalg.norm(v.poses["object"][-1, :3, 3] - v.poses["object"][0, :3, 3]) > 0.005
+
+
+def test_failed_demos_are_retried_with_the_next_seed(smoke_sim, monkeypatch):
+    from motionfield.sim import env as env_mod
+    from motionfield.sim.record import record_successful_demo
+
+    env = make_task("insert", smoke_sim)
+    calls = {"n": 0}
+    real = env_mod.TaskEnv.success
+
+    def flaky(self):
+        calls["n"] += 1
+        return calls["n"] > 1 and real(self)
+
+    monkeypatch.setattr(env_mod.TaskEnv, "success", flaky)
+    video, failed = record_successful_demo(env, run_seed=0, index=0, retries_left=2)
+    assert video.meta["attempt"] == 1 and len(failed) == 1
+    assert video.meta["seed"] == episode_seed(0, "demos", "insert", 0, 1) != failed[0]["seed"]
+    monkeypatch.setattr(env_mod.TaskEnv, "success", lambda self: False)
+    with pytest.raises(RuntimeError, match="max_retries"):
+        record_successful_demo(env, run_seed=0, index=0, retries_left=0)
+    env.close()

@@ -53,7 +53,8 @@ def test_noise_is_of_the_order_of_a_real_d435():
 def test_flying_pixels_lie_between_foreground_and_background():
     d = np.full((64, 64), 0.6, np.float32)
     d[:, :32] = 0.4
-    out = DepthSensor(quiet(flying_prob=1.0), K_from_fov(42.5, 64, 64), d.shape)(d, np.random.default_rng(0))
+    cfg = quiet(flying_prob=1.0, native_width=64)          # render at the native resolution: every edge pixel
+    out = DepthSensor(cfg, K_from_fov(42.5, 64, 64), d.shape)(d, np.random.default_rng(0))
     edge, _, _ = depth_edges(d, 0.01)
     assert edge[:, 31:33].all() and not edge[:, :30].any()
     between = (out > 0.4 + 1e-4) & (out < 0.6 - 1e-4)

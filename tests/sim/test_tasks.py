@@ -3,7 +3,7 @@ fails; observations have the documented shapes and no NaN; the robot's contacts 
 import numpy as np
 import pytest
 
-from motionfield.sim.env import conjugate_step, make_task
+from motionfield.sim.env import make_task
 from motionfield.sim.tasks import TASKS
 
 
@@ -70,13 +70,22 @@ def test_episodes_are_deterministic_per_seed(smoke_sim):
     env.close()
 
 
+def test_push_target_shows_box_and_goal(smoke_sim):
+    env = make_task("push", smoke_sim)
+    obs = env.reset(seed=0, agent="robot")
+    assert (obs.masks["box"] & obs.masks["target"]).sum() == obs.masks["box"].sum() > 0
+    assert (obs.masks["goal"] & ~obs.masks["box"]).sum() > 0 and not (obs.masks["target"] & obs.masks["object"]).any()
+    np.testing.assert_allclose(obs.poses["target"], obs.poses["box"])
+    env.close()
+
+
 def test_hand_and_gripper_are_never_in_the_masks(smoke_sim):
     env = make_task("rotate", smoke_sim)
     for agent in ("hand", "robot"):
         env.reset(seed=0, agent=agent)
         w = env.world
         holder_geoms = np.flatnonzero(w.model.geom_bodyid == w.holder)
-        assert len(holder_geoms) > 3 and (w._label_lut[holder_geoms + 1] == 0).all()
+        assert len(holder_geoms) > 3 and not w._label_geoms[:, holder_geoms + 1].any()
     env.close()
 
 
@@ -106,16 +115,6 @@ def test_robot_contacts_act_on_the_world(smoke_sim):
     env.close()
 
 
-def test_conjugate_step_moves_gripper_with_the_object():
-    rng = np.random.default_rng(0)
-    from motionfield.geometry import random_se3
-    T_bc, T_o, T_bg, T_go = random_se3(rng, 1.0, 0.5, size=4)
-    T_bo = T_bg @ T_go
-    T_co = np.linalg.inv(T_bc) @ T_bo
-    new_bg = conjugate_step(T_bg, T_bc, T_o)
-    np.testing.assert_allclose(np.linalg.inv(T_bc) @ new_bg @ T_go, T_o @ T_co, atol=1e-9)
-
-
 def test_unknown_task_and_agent_fail_clearly(smoke_sim):
     with pytest.raises(KeyError, match="unknown task 'fly'"):
         make_task("fly", smoke_sim)
@@ -124,3 +123,24 @@ def test_unknown_task_and_agent_fail_clearly(smoke_sim):
         env.reset(0, agent="dog")
     with pytest.raises(RuntimeError, match="reset"):
         env.step_to(np.eye(4))
+
+
+def test_distractors_and_appearance(smoke_sim):
+    """Distractors stand on the table away from the task's objects and stay out of the masks; another
+    appearance seed changes the look, not the episode."""
+    smoke_sim.distractors = 3
+    env = make_task("rotate", smoke_sim)
+    obs = env.reset(seed=4, agent="robot")
+    w = env.world
+    for i in range(3):
+        P = w.body_pose(f"distractor{i}")
+        assert P[2, 3] == pytest.approx(0.0)
+        assert np.linalg.norm(env.layout.keepout - P[:2, 3], axis=1).min() > 0.079
+    smoke_sim.distractors = 0
+    smoke_sim.appearance_seed = 5
+    other = make_task("rotate", smoke_sim)
+    obs2 = other.reset(seed=4, agent="robot")
+    assert not np.array_equal(obs.rgb, obs2.rgb)
+    np.testing.assert_allclose(obs.poses["object"], obs2.poses["object"], atol=1e-9)
+    env.close()
+    other.close()

@@ -18,7 +18,6 @@ import zlib
 
 import numpy as np
 
-from motionfield.geometry import invert
 from motionfield.sim import hand as hand_mod
 from motionfield.sim import robot as robot_mod
 from motionfield.sim.config import AGENTS, SimConfig
@@ -74,9 +73,9 @@ class TaskEnv:
                                                                 zlib.crc32(self.name.encode())]))
             spec = base_spec(self.cfg, rng)
             holder, obj = add_holder(spec, self.cfg.physics)
-            self.task.build(spec, obj, rng)
-            HOLDER_BUILDERS[agent](holder, self.task.grasp().width, rng)
+            self.task.build(spec, obj, rng)                      # same look for both agents: the holder last
             self._distractors = add_distractors(spec, self.cfg.distractors, rng)
+            HOLDER_BUILDERS[agent](holder, self.task.grasp().width, rng)
             self._worlds[agent] = World(spec, self.cfg, self.task.relevant)
         return self._worlds[agent]
 
@@ -215,8 +214,3 @@ class TaskEnv:
         self._worlds.clear()
         self.world = None
 
-
-def conjugate_step(T_bg: np.ndarray, T_bc: np.ndarray, T_o: np.ndarray) -> np.ndarray:
-    """Gripper target after an object motion ``T_o`` (4,4, camera frame): ``T_a T_bg`` with
-    ``T_a = T_bc T_o T_bc^-1`` (the object is rigidly held, so gripper and object move alike)."""
-    return T_bc @ T_o @ invert(T_bc) @ T_bg

@@ -77,52 +77,54 @@ def video_stats(video: Video, name: str = "object") -> dict[str, float]:
 
 
 # ------------------------------------------------------------------------------------------------ stages
+def record_successful_demo(env: TaskEnv, run_seed: int, index: int, retries_left: int) -> tuple[Video, list]:
+    """Demo ``index`` of ``env``'s task: the first seed (attempt 0, 1, ...) whose demo passes the success check.
+
+    Returns (video, failed attempts as dicts); raises RuntimeError after ``retries_left`` failures.
+    """
+    failed: list[dict] = []
+    for attempt in range(retries_left + 1):
+        seed = episode_seed(run_seed, "demos", env.name, index, attempt)
+        video = record_demo(env, seed, f"{env.name}_{index:04d}", index)
+        if video.meta["success"]:
+            video.meta["attempt"] = attempt
+            return video, failed
+        failed.append({"episode": index, "seed": seed, "metrics": video.meta["metrics"]})
+        log.warning("record_demos[%s]: demo %d seed %d failed its check %s; retrying with the next seed",
+                    env.name, index, seed, video.meta["metrics"])
+    raise RuntimeError(f"record_demos[{env.name}]: failed demos exceed demos.max_retries (last: {failed[-1]})")
+
+
 def run_demos(cfg: Any, ctx: Any) -> dict[str, float]:
     """Stage ``record_demos``: ``cfg.demos.num_demos[task]`` successful demos of ``cfg.demos.task``."""
     dcfg = cfg.demos
-    task = dcfg.task
-    n = int(dcfg.num_demos[task])
+    task, n = dcfg.task, int(dcfg.num_demos[dcfg.task])
     env = make_task(task, cfg.sim)
     out = ctx.out(dcfg.out_dir) / task
-    retries, failed, episodes, stats = 0, [], [], []
+    failed, episodes = [], []
     t0 = time.perf_counter()
     with atomic_path(out, is_dir=True) as tmp:
         for i in ctx.progress(range(n), desc=f"record_demos[{task}]", total=n):
-            attempt = 0
-            while True:
-                seed = episode_seed(cfg.run.seed, "demos", task, i, attempt)
-                name = f"{task}_{i:04d}"
-                video = record_demo(env, seed, name, i)
-                if video.meta["success"]:
-                    break
-                failed.append({"episode": i, "seed": seed, "metrics": video.meta["metrics"]})
-                retries += 1
-                attempt += 1
-                log.warning("record_demos[%s]: demo %d seed %d failed its check %s; retrying with the next seed",
-                            task, i, seed, video.meta["metrics"])
-                if retries > dcfg.max_retries:
-                    raise RuntimeError(f"record_demos[{task}]: {retries} failed demos exceed demos.max_retries="
-                                       f"{dcfg.max_retries} (last: seed {seed}, {video.meta['metrics']})")
-            video.meta["attempt"] = attempt
-            write_video(video, tmp / name, rgb_codec=dcfg.rgb_codec)
-            s = video_stats(video)
-            stats.append(s)
-            episodes.append({"name": name, "seed": seed, "attempt": attempt, "num_frames": video.num_frames,
-                             "duration_s": video.num_frames / video.fps, **s})
+            video, fails = record_successful_demo(env, cfg.run.seed, i, dcfg.max_retries - len(failed))
+            failed += fails
+            write_video(video, tmp / video.name, rgb_codec=dcfg.rgb_codec)
+            episodes.append({"name": video.name, "seed": video.meta["seed"], "attempt": video.meta["attempt"],
+                             "num_frames": video.num_frames, "duration_s": video.num_frames / video.fps,
+                             **video_stats(video)})
             if i < dcfg.log_videos:
-                ctx.log_video(preview(video), f"demos/{name}.mp4", fps=video.fps)
-        save_json(tmp / MANIFEST, {"stage": "record_demos", "task": task, "num_demos": n, "retries": retries,
+                ctx.log_video(preview(video), f"demos/{video.name}.mp4", fps=video.fps)
+        save_json(tmp / MANIFEST, {"stage": "record_demos", "task": task, "num_demos": n, "retries": len(failed),
                                    "failed": failed, "episodes": episodes, "fps": float(cfg.sim.fps),
                                    "sim": to_dict(cfg.sim), "demos": to_dict(dcfg), "run_seed": cfg.run.seed})
     env.close()
     elapsed = time.perf_counter() - t0
     frames = sum(e["num_frames"] for e in episodes)
-    log.info("record_demos[%s]: %d demos (%d frames, %d retries) in %.1f s -> %s", task, n, frames, retries,
+    log.info("record_demos[%s]: %d demos (%d frames, %d retries) in %.1f s -> %s", task, n, frames, len(failed),
              elapsed, out)
-    return {"num_demos": float(n), "retries": float(retries), "frames": float(frames),
+    return {"num_demos": float(n), "retries": float(len(failed)), "frames": float(frames),
             "mean_duration_s": float(np.mean([e["duration_s"] for e in episodes])),
-            "object_hole_frac": float(np.mean([s["object_hole_frac"] for s in stats])),
-            "object_visible_frac": float(np.mean([s["object_visible_frac"] for s in stats])),
+            "object_hole_frac": float(np.mean([e["object_hole_frac"] for e in episodes])),
+            "object_visible_frac": float(np.mean([e["object_visible_frac"] for e in episodes])),
             "seconds_per_demo": elapsed / n}
 
 

@@ -15,7 +15,8 @@ This is the *test-time* world's sensor, deliberately different from the estimato
 5. Quantisation to ``depth_unit_m`` and the working range.
 
 Pixel-sized parameters are stated at the native stereo resolution (``native_width`` pixels wide) and scaled to
-the render resolution, so the same config gives the same physical sensor at 128x96 and at 640x480.
+the render resolution, so the same config gives the same physical sensor at 128x96 and at 640x480 (edge
+effects, which hit about one native pixel at a discontinuity, become rarer per pixel of a coarser render).
 ``strength`` scales every random effect (noise std, probabilities); stereo shadows are geometric and stay.
 """
 from __future__ import annotations
@@ -105,10 +106,12 @@ class DepthSensor:
                 raise ValueError("DepthSensor: stereo shadows need the right imager's depth (depth_right)")
             holes |= stereo_shadow(clean, depth_right, self.K, cfg.baseline_m)
         edge, lo, hi = depth_edges(clean, cfg.edge_threshold_m)
-        fly = edge & (rng.random(clean.shape) < min(1.0, s * cfg.flying_prob))
+        # the edge effects hit ~1 native pixel at the discontinuity: a coarser render pixel samples it less often
+        e = s * min(1.0, self.scale)
+        fly = edge & (rng.random(clean.shape) < min(1.0, e * cfg.flying_prob))
         alpha = rng.random(clean.shape)
         out = np.where(fly, lo + alpha * (hi - lo), out)
-        holes |= edge & (rng.random(clean.shape) < min(1.0, s * cfg.edge_dropout_prob))
+        holes |= edge & (rng.random(clean.shape) < min(1.0, e * cfg.edge_dropout_prob))
         out = self._disparity_noise(out, rng)
         holes |= self._dropouts(out, velocity, rng)
         if cfg.depth_unit_m > 0:

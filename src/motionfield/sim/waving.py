@@ -203,15 +203,13 @@ def wave_plan(rng: np.random.Generator, cfg: WavingConfig, T_bc: np.ndarray, K: 
     return Plan(pieces), kinds
 
 
-def wave(scene: WavingScene, plan: Plan, seed: int, num_frames: int, fps: float,
-         progress: Callable | None = None) -> list[Observation]:
+def wave(scene: WavingScene, plan: Plan, seed: int, num_frames: int, fps: float) -> list[Observation]:
     """Run the gripper along ``plan`` (object poses) and render ``num_frames`` frames at ``fps``."""
     w = scene.world
     T_og = scene.object.T_og
     w.reset(plan.pose(0.0) @ T_og, seed)
     frames = [w.render()]
-    steps = range(1, num_frames)
-    for _ in (progress(steps) if progress else steps):
+    for _ in range(1, num_frames):
         t0 = w.time
         w.advance(lambda dt, t0=t0: plan.pose(t0 + dt) @ T_og, 1.0 / fps)
         frames.append(w.render())

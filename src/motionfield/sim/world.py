@@ -30,7 +30,8 @@ class Observation:
         rgb: (H,W,3) uint8.
         depth: (H,W) float32 metres from the sensor model (0 = no measurement).
         depth_clean: (H,W) float32 metres, noiseless z-depth.
-        masks: task-relevant object name -> (H,W) bool visible-pixel mask (the hand / gripper is never in it).
+        masks: task-relevant object name -> (H,W) bool visible-pixel mask (the hand / gripper is never in it);
+            always "object" (the held object) and "target" (what it acts on / is brought to).
         poses: object name -> (4,4) ground-truth ``T_co`` (object in the OpenCV camera frame).
         K: (3,3) intrinsics.
         T_bc: (4,4) camera pose in the robot base frame.
@@ -63,10 +64,11 @@ def _subtree(model: mujoco.MjModel, root: int) -> list[int]:
 class World:
     """Physics + rendering of one compiled scene (see ``scene.py`` for the named parts it expects).
 
-    relevant: video object name -> body name; each object's mask and pose come from that body's subtree.
+    relevant: video object name -> body name (or a tuple of body names): the object's mask is the visible
+    part of those bodies' subtrees, its pose the first body's.
     """
 
-    def __init__(self, spec: mujoco.MjSpec, cfg: SimConfig, relevant: dict[str, str]):
+    def __init__(self, spec: mujoco.MjSpec, cfg: SimConfig, relevant: dict[str, str | tuple[str, ...]]):
         self.cfg = cfg
         self.model = spec.compile()
         self.data = mujoco.MjData(self.model)
@@ -86,12 +88,14 @@ class World:
         self.mocap = int(m.body_mocapid[self.body_id(HOLDER_TARGET)])
         self.holder_qadr = int(m.jnt_qposadr[m.body_jntadr[self.holder]])
         self.holder_dadr = int(m.jnt_dofadr[m.body_jntadr[self.holder]])
-        self.relevant = {name: self.body_id(body) for name, body in relevant.items()}
-        self._label_lut = np.zeros(m.ngeom + 1, np.int32)      # geom id + 1 -> relevant index + 1
-        self._labels = list(self.relevant)
-        for i, bid in enumerate(self.relevant.values()):
-            for b in _subtree(m, bid):
-                self._label_lut[1 + np.flatnonzero(m.geom_bodyid == b)] = i + 1
+        groups = {name: (body,) if isinstance(body, str) else tuple(body) for name, body in relevant.items()}
+        self.relevant = {name: self.body_id(bodies[0]) for name, bodies in groups.items()}   # pose: first body
+        self._labels = list(groups)
+        self._label_geoms = np.zeros((len(groups), m.ngeom + 1), bool)   # [label, geom id + 1] -> in mask
+        for i, bodies in enumerate(groups.values()):
+            for body in bodies:
+                for b in _subtree(m, self.body_id(body)):
+                    self._label_geoms[i, 1 + np.flatnonzero(m.geom_bodyid == b)] = True
         self._geom_body = np.concatenate([[0], m.geom_bodyid]).astype(np.int64)   # geom id + 1 -> body
         self.time = 0.0
         self._clock = 0.0          # ideal time (sum of requested durations); physics stays within dt/2 of it
@@ -192,8 +196,7 @@ class World:
             _, depth_right = r.seg_depth(self.data, self.cam_right, with_seg=False)
             depth_right = np.where(depth_right < FAR_M, depth_right, 0.0).astype(np.float32)
         geom1 = seg + 1                                                    # 0 = no geom
-        labels = self._label_lut[geom1]
-        masks = {name: labels == i + 1 for i, name in enumerate(self._labels)}
+        masks = {name: self._label_geoms[i][geom1] for i, name in enumerate(self._labels)}
         velocity = self._pixel_velocity(depth, geom1)
         sensed = self.sensor(depth, self.rng, depth_right=depth_right, velocity=velocity)
         poses = {name: self.T_cb @ self.body_pose(b) for name, b in self.relevant.items()}

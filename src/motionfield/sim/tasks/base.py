@@ -55,8 +55,9 @@ class Task:
 
     name: ClassVar[str]
     config_cls: ClassVar[type]
-    #: names in the video (masks / poses) -> body names whose subtree forms that object.
-    relevant: ClassVar[dict[str, str]]
+    #: names in the video (masks / poses) -> body name(s) whose subtrees form that object (pose: the first).
+    #: Always "object" (the held object) and "target" (everything the policy must see besides it).
+    relevant: ClassVar[dict[str, str | tuple[str, ...]]]
 
     def __init__(self, cfg: Any, centre=(0.5, 0.0), camera_xy=(0.76, 0.0)):
         """cfg: the task's config; centre, camera_xy: (2,) xy of the work area and of the camera (base frame, m)."""

@@ -76,7 +76,8 @@ class Insert(Task):
     def build(self, spec: mujoco.MjSpec, obj: mujoco.MjsBody, rng: np.random.Generator) -> None:
         c = self.cfg
         side, length = c.peg_m
-        add_box(obj, [side, side, length], material=textured(spec, "peg_mat", rng, base_rgb=[0.8, 0.25, 0.45]), density=600.0,
+        peg = textured(spec, "peg_mat", rng, base_rgb=[0.8, 0.25, 0.45])
+        add_box(obj, [side, side, length], material=peg, density=600.0,
                 friction=[0.4, 0.005, 0.0001])
         slot = spec.worldbody.add_body(name="slot")
         outer, h = c.slot_m

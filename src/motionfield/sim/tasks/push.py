@@ -62,7 +62,8 @@ class PushConfig:
 class Push(Task):
     name = "push"
     config_cls = PushConfig
-    relevant = {"object": "object", "box": "box", "target": "goal"}
+    # the policy must see both the box and where it goes: "target" is the box and the goal marker together
+    relevant = {"object": "object", "target": ("box", "goal"), "box": "box", "goal": "goal"}
 
     def build(self, spec: mujoco.MjSpec, obj: mujoco.MjsBody, rng: np.random.Generator) -> None:
         c = self.cfg

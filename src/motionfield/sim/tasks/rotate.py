@@ -66,7 +66,8 @@ class Rotate(Task):
 
     def build(self, spec: mujoco.MjSpec, obj: mujoco.MjsBody, rng: np.random.Generator) -> None:
         c = self.cfg
-        add_box(obj, c.block_size_m, material=textured(spec, "block_mat", rng, base_rgb=[0.85, 0.35, 0.2]), density=400.0,
+        block = textured(spec, "block_mat", rng, base_rgb=[0.85, 0.35, 0.2])
+        add_box(obj, c.block_size_m, material=block, density=400.0,
                 friction=[0.8, 0.01, 0.001])
         pad = spec.worldbody.add_body(name="pad")
         size = [c.block_size_m[0] + 2 * c.pad_margin_m, c.block_size_m[1] + 2 * c.pad_margin_m, c.pad_thickness_m]

@@ -95,7 +95,8 @@ class Wrench(Task):
 
         base = spec.worldbody.add_body(name="nut_base")
         ps, pt = c.plate_m
-        add_box(base, [ps, ps, pt], pos=[0, 0, pt / 2], material=textured(spec, "plate_mat", rng, base_rgb=[0.4, 0.4, 0.42]))
+        plate = textured(spec, "plate_mat", rng, base_rgb=[0.4, 0.4, 0.42])
+        add_box(base, [ps, ps, pt], pos=[0, 0, pt / 2], material=plate)
         base.add_geom(type=GEOM.mjGEOM_CYLINDER, size=[F * 0.3, c.nut_height_m + 0.012, 0],
                       pos=[0, 0, pt + c.nut_height_m / 2 + 0.006], rgba=[0.7, 0.7, 0.72, 1.0],
                       contype=0, conaffinity=0)

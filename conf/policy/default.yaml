@@ -14,7 +14,7 @@ out_dir: models/policy          # writes <out_dir>/<task>/<labeler>/<head>[-<var
 resume_dir: models/policy_resume
 height: 48                      # policy input resolution (multiples of 16 with 5 U-Net levels)
 width: 64
-view: crop                      # crop (box around object + target; K carries the crop) | full (whole image)
+view: full                      # full (whole image, the paper) | crop (box around object + target; K carries it)
 crop_margin: 0.15
 crop_min_px: 16
 intrinsics_map: full            # full | coords | inv_focal | none

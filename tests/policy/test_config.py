@@ -61,3 +61,21 @@ def test_command_line_variant_definition():
 def test_full_variant_is_identity():
     p = PolicyConfig()
     assert p.effective() is p and p.model_name == "diffusion"
+
+
+def test_dvc_matrix_matches_the_config():
+    """dvc.yaml's train_policy outs are model_dir() of their matrix items; ablation variants are defined."""
+    import yaml
+
+    from motionfield.config import REPO_ROOT
+
+    stages = yaml.safe_load((REPO_ROOT / "dvc.yaml").read_text())["stages"]
+    main, abl = stages["train_policy"], stages["train_policy_ablation"]
+    assert sorted(main["matrix"]["head"]) == sorted(HEAD_NAMES)
+    assert main["outs"] == [model_dir("models/policy", "${item.task}", "${item.labeler}", "${item.head}")]
+    assert set(abl["matrix"]["variant"]) <= set(PolicyConfig().variants)
+    assert abl["outs"] == [model_dir("models/policy", "${item.task}", "estimator", "diffusion", "${item.variant}")]
+    assert "policy.variant=${item.variant}" in abl["cmd"]
+    for st in (main, abl):
+        assert "policy" in st["params"]
+        assert any(d.startswith("data/labels/${item.task}/") for d in st["deps"])

@@ -15,6 +15,7 @@ from motionfield.train_utils import CheckpointFileError
 from tests.policy import fake
 
 TASK, LABELER = "push", "oracle"
+pytestmark = pytest.mark.slow  # each test trains at least one (smoke-sized) policy
 
 
 def _overrides(**kw):
@@ -113,17 +114,18 @@ def _kill_at(step):
 
 
 def test_resume_after_a_kill_continues_exactly(tmp_path):
-    """Kill after step 15 (resume checkpoint at 10), re-run: resumes at 10 and ends with the same weights as an
+    """Kill after step 8 (resume checkpoint at 5), re-run: resumes at 5 and ends with the same weights as an
     uninterrupted run."""
     fake.write_dataset(tmp_path, TASK, LABELER, videos=3, frames=6)
-    ov = _overrides(**{"policy.head": "diffusion", "policy.optim.steps": 20, "policy.train.figures": 0})
+    ov = _overrides(**{"policy.head": "diffusion", "policy.optim.steps": 12, "policy.train.figures": 0,
+                       "policy.train.checkpoint_every_steps": 5})
     messages = []
     with pytest.raises(_Killed):
-        run_stage("train_policy", partial(run, hooks=TrainHooks(on_step=_kill_at(15))), ov, root=tmp_path)
+        run_stage("train_policy", partial(run, hooks=TrainHooks(on_step=_kill_at(8))), ov, root=tmp_path)
     resume = list((tmp_path / "models" / "policy_resume").rglob("resume.pt"))
     assert len(resume) == 1 and not (tmp_path / "models" / "policy" / TASK).exists()
     run_stage("train_policy", partial(run, hooks=TrainHooks(message=messages.append)), ov, root=tmp_path)
-    assert any("at step 10/20" in m for m in messages)
+    assert any("at step 5/12" in m for m in messages)
     assert not list((tmp_path / "models" / "policy_resume").rglob("resume.pt"))
     resumed = Policy.load(tmp_path / "models" / "policy" / TASK / LABELER / "diffusion").model.state_dict()
 

@@ -243,10 +243,10 @@ class PolicyConfig:
             output before a re-run); removed when a training completes.
         height, width: policy input resolution (multiples of ``2 ** (len(model.channel_mults) - 1)``); frames
             are resized to it (K updated) and predictions mapped back to the observation's resolution.
-        view: how a frame is framed for the policy (``policy.data.VIEWS``): ``crop`` = a box around the object
-            and target masks (widened by ``crop_margin`` of its size on each side, to the policy's aspect ratio,
-            at least ``crop_min_px`` source pixels high; the intrinsics map carries the crop, so no geometry is
-            lost: everything else is masked out anyway), or ``full`` = the whole image.
+        view: how a frame is framed for the policy (``policy.data.VIEWS``): ``full`` = the whole image resized
+            (the paper), or ``crop`` = a box around the object and target masks (widened by ``crop_margin`` of
+            its size on each side, to the policy's aspect ratio, at least ``crop_min_px`` source pixels high; the
+            intrinsics map carries the crop, so no geometry is lost: everything else is masked out anyway).
         intrinsics_map: intrinsics-map input variant (``geometry.intrinsics_map``).
     """
 
@@ -263,7 +263,7 @@ class PolicyConfig:
     resume_dir: str = "models/policy_resume"
     height: int = 48
     width: int = 64
-    view: str = "crop"
+    view: str = "full"
     crop_margin: float = 0.15
     crop_min_px: int = 16
     intrinsics_map: str = "full"

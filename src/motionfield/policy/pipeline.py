@@ -13,6 +13,7 @@ import logging
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 import torch
 
 from motionfield.config import to_dict
@@ -25,7 +26,7 @@ from motionfield.policy.data import (FrameBatcher, FrameSet, Normalizer, PolicyD
 from motionfield.policy.figures import prediction_grid
 from motionfield.policy.model import PolicyModel
 from motionfield.policy.policy import CHECKPOINT_NAME, checkpoint_dict
-from motionfield.policy.train import TrainHooks, train_policy
+from motionfield.policy.train import TrainHooks, TrainOutcome, train_policy
 from motionfield.stage import StageContext
 from motionfield.tracking import flatten
 from motionfield.train_utils import ResumeStore, barrier, config_key, init_distributed, save_checkpoint
@@ -91,21 +92,28 @@ def run(cfg: Any, ctx: StageContext, hooks: TrainHooks | None = None) -> dict[st
     metrics = {"train/steps": float(out.steps), "train/wall_s": out.wall_s, "train/frames": float(len(train_fs)),
                "val/videos": float(len(val_fs.names)), **out.val}
     if dist.is_main:
-        meta = {"task": pcfg.task, "labeler": pcfg.labeler, "head": pcfg.head, "variant": pcfg.variant,
-                "train_videos": list(train_fs.names), "val_videos": list(val_fs.names), "steps": out.steps,
-                "labels_manifest": hashlib.sha256(json.dumps(manifest, sort_keys=True).encode()).hexdigest()[:16],
-                "parameters": num_parameters(model)}
-        ckpt = checkpoint_dict(out.ema.module, out.ema.module.state_dict(), to_dict(cfg), meta)
-        with atomic_path(ctx.out(pcfg.model_dir()), is_dir=True) as tmp:
-            tmp.mkdir(parents=True, exist_ok=True)
-            save_checkpoint(tmp / CHECKPOINT_NAME, ckpt)
-            save_json(tmp / "metrics.json", metrics)
-        if out.val_pred is not None and pcfg.train.figures:
-            k = evenly_spaced(len(val_idx), pcfg.train.figures)
-            ctx.log_image(prediction_grid(val_fs, val_idx[k], out.val_pred[k]), "val_predictions.png")
+        _write_outputs(ctx, cfg, pcfg, out, metrics, manifest, train_fs, val_fs, val_idx)
         store.clear()
     barrier(dist)
     return metrics if dist.is_main else {}
+
+
+def _write_outputs(ctx: StageContext, cfg: Any, pcfg: PolicyConfig, out: TrainOutcome, metrics: dict[str, float],
+                   manifest: dict[str, Any], train_fs: FrameSet, val_fs: FrameSet, val_idx: np.ndarray) -> None:
+    """``policy.pt`` + ``metrics.json`` into the model folder (atomically, as one folder); prediction picture."""
+    model = out.ema.module
+    meta = {"task": pcfg.task, "labeler": pcfg.labeler, "head": pcfg.head, "variant": pcfg.variant,
+            "train_videos": list(train_fs.names), "val_videos": list(val_fs.names), "steps": out.steps,
+            "labels_manifest": hashlib.sha256(json.dumps(manifest, sort_keys=True).encode()).hexdigest()[:16],
+            "parameters": num_parameters(model)}
+    ckpt = checkpoint_dict(model, model.state_dict(), to_dict(cfg), meta)
+    with atomic_path(ctx.out(pcfg.model_dir()), is_dir=True) as tmp:
+        tmp.mkdir(parents=True, exist_ok=True)
+        save_checkpoint(tmp / CHECKPOINT_NAME, ckpt)
+        save_json(tmp / "metrics.json", metrics)
+    if out.val_pred is not None and pcfg.train.figures:
+        k = evenly_spaced(len(val_idx), pcfg.train.figures)
+        ctx.log_image(prediction_grid(val_fs, val_idx[k], out.val_pred[k]), "val_predictions.png")
 
 
 def _stage_hooks(ctx: StageContext, is_main: bool) -> TrainHooks:

@@ -20,6 +20,9 @@ from motionfield.policy.data import FrameBatcher
 from motionfield.policy.model import PolicyModel
 from motionfield.train_utils import EMA, DistInfo, ResumeStore, all_reduce_mean, warmup_cosine, wrap_ddp
 
+#: Validation frames whose labeled mean motion exceeds this (mm) count for ``val/direction_cos``.
+MOVING_MM = 1.0
+
 
 @dataclass
 class TrainHooks:
@@ -64,10 +67,12 @@ def validate(model: PolicyModel, batcher: FrameBatcher, indices: np.ndarray, bat
              seed: int) -> tuple[dict[str, float], np.ndarray]:
     """Metrics of ``model`` (usually the EMA copy) on frames ``indices`` without augmentation, and the
     predicted fields (N,4,h,w) m. Errors are over labeled object pixels, in millimetres:
-    motion_epe (mean / median of |F_motion - label|), depth_mae, zero_motion_epe (predicting no motion)."""
+    motion_epe (mean / median of |F_motion - label|), depth_mae, zero_motion_epe (predicting no motion).
+    direction_cos: mean over frames whose label moves the object by more than ``MOVING_MM`` on average of the
+    cosine between the predicted and the labeled mean motion (what steers the closed loop)."""
     was = model.training
     model.eval()
-    epe, dep, zero, preds = [], [], [], []
+    epe, dep, zero, preds, cos = [], [], [], [], []
     dev = model.device
     try:
         for i, s in enumerate(range(0, len(indices), batch_size)):
@@ -77,13 +82,22 @@ def validate(model: PolicyModel, batcher: FrameBatcher, indices: np.ndarray, bat
             epe.append(torch.linalg.vector_norm(pred[:, 1:] - b.field[:, 1:], dim=1)[m].cpu())
             dep.append((pred[:, 0] - b.field[:, 0]).abs()[m].cpu())
             zero.append(torch.linalg.vector_norm(b.field[:, 1:], dim=1)[m].cpu())
+            mf = m[:, None].float()
+            n = mf.sum(dim=(2, 3)).clamp_min(1.0)
+            mean_gt, mean_pr = (b.field[:, 1:] * mf).sum(dim=(2, 3)) / n, (pred[:, 1:] * mf).sum(dim=(2, 3)) / n
+            moving = torch.linalg.vector_norm(mean_gt, dim=1) > MOVING_MM / 1000.0
+            cos.append(torch.nn.functional.cosine_similarity(mean_pr, mean_gt, dim=1, eps=1e-9)[moving].cpu())
             preds.append(pred.cpu().numpy())
     finally:
         model.train(was)
     e, d, z = (torch.cat(x).double() * 1000.0 for x in (epe, dep, zero))
+    c = torch.cat(cos).double()
     metrics = {"val/motion_epe_mm": float(e.mean()), "val/motion_epe_median_mm": float(e.median()),
                "val/depth_mae_mm": float(d.mean()), "val/zero_motion_epe_mm": float(z.mean()),
-               "val/epe_ratio_to_zero": float(e.mean() / z.mean().clamp_min(1e-9)), "val/frames": float(len(indices))}
+               "val/epe_ratio_to_zero": float(e.mean() / z.mean().clamp_min(1e-9)), "val/frames": float(len(indices)),
+               "val/moving_frames": float(c.numel())}
+    if c.numel():
+        metrics["val/direction_cos"] = float(c.mean())
     return metrics, np.concatenate(preds)
 
 
@@ -125,6 +139,9 @@ def train_policy(model: PolicyModel, train: FrameBatcher, val: FrameBatcher | No
         batch = train.train_batch(step, o.batch_size, dist.rank, dist.world_size, seed, cfg.augment)
         with _autocast(cfg, dist.device):
             terms = net(batch.to(dist.device), step_generator(seed, step, dist.rank))
+        if not torch.isfinite(terms["total"]):
+            raise FloatingPointError(f"train_policy {cfg.model_dir()}: non-finite loss at step {step} "
+                                     f"({ {k: float(v) for k, v in terms.items()} })")
         opt.zero_grad(set_to_none=True)
         terms["total"].backward()
         gnorm = torch.nn.utils.clip_grad_norm_(model.parameters(), o.grad_clip if o.grad_clip > 0 else float("inf"))

@@ -16,7 +16,7 @@ stages:
       - data/simgen
   record_demos:             # human-hand demonstrations, one stage per task
     matrix:
-      task: [rotate, track, push, wrench, insert]
+      task: ${pipeline.tasks}
     cmd: python -m stages.record_demos --config-dir . --config-name params demos.task=${item.task}
     deps:
       - stages/record_demos.py
@@ -63,7 +63,7 @@ stages:
       - models/estimator
   train_estimator_ablation:   # intrinsics-map ablation (paper Fig. 6 middle): one model per variant, same budget
     matrix:
-      imap: [full, coords, inv_focal, none]
+      imap: ${pipeline.imaps}
     cmd: >-
       python -m stages.train_estimator --config-dir . --config-name params
       estimator.intrinsics_map=${item.imap}
@@ -115,8 +115,8 @@ stages:
           cache: false
   label:
     matrix:
-      task: [rotate, track, push, wrench, insert]
-      labeler: [estimator, direct, oracle]
+      task: ${pipeline.tasks}
+      labeler: ${pipeline.labelers}
     cmd: >-
       python -m stages.label --config-dir . --config-name params
       label.task=${item.task} label.labeler.name=${item.labeler}
@@ -135,14 +135,14 @@ stages:
       - label
     outs:
       - data/labels/${item.task}/${item.labeler}
-  train_policy:   # one policy per task x labeler x head (paper sec. 4; the evaluation compares them)
+  train_policy:   # one policy per task x pipeline.policies entry (labeler x head x variant; paper sec. 4, 5.2)
     matrix:
-      task: [rotate, track, push, wrench, insert]
-      labeler: [estimator, direct, oracle]
-      head: [gaussian, diffusion]
+      task: ${pipeline.tasks}
+      policy: ${pipeline.policies}
     cmd: >-
       python -m stages.train_policy --config-dir . --config-name params
-      policy.task=${item.task} policy.labeler=${item.labeler} policy.head=${item.head}
+      policy.task=${item.task} policy.labeler=${item.policy.labeler} policy.head=${item.policy.head}
+      policy.variant=${item.policy.variant}
     deps:
       - stages/train_policy.py
       - src/motionfield/policy
@@ -154,40 +154,16 @@ stages:
       - src/motionfield/label/registry.py
       - src/motionfield/media.py
       - src/motionfield/io.py
-      - data/labels/${item.task}/${item.labeler}
+      - data/labels/${item.task}/${item.policy.labeler}
     params:
       - run.seed
       - policy
     outs:
-      - models/policy/${item.task}/${item.labeler}/${item.head}
-  train_policy_ablation:   # paper sec. 5.2 ablations of ours (estimator labels + diffusion): policy.variants
-    matrix:
-      task: [rotate, track, push, wrench, insert]
-      variant: [no_masked_noise, no_mask_aug]
-    cmd: >-
-      python -m stages.train_policy --config-dir . --config-name params
-      policy.task=${item.task} policy.labeler=estimator policy.head=diffusion policy.variant=${item.variant}
-    deps:
-      - stages/train_policy.py
-      - src/motionfield/policy
-      - src/motionfield/estimator/unet.py
-      - src/motionfield/estimator/config.py
-      - src/motionfield/train_utils.py
-      - src/motionfield/geometry
-      - src/motionfield/label/dataset.py
-      - src/motionfield/label/registry.py
-      - src/motionfield/media.py
-      - src/motionfield/io.py
-      - data/labels/${item.task}/estimator
-    params:
-      - run.seed
-      - policy
-    outs:
-      - models/policy/${item.task}/estimator/diffusion-${item.variant}
+      - models/policy/${item.task}/${item.policy.labeler}/${item.policy.head}-${item.policy.variant}
   evaluate:                 # closed-loop rollouts (paper Fig. 6 right, Table 2): one metrics file per task x method
     matrix:
-      task: [rotate, track, push, wrench, insert]
-      method: [ours, direct, oracle, gaussian, no_masked_noise, no_mask_aug]
+      task: ${pipeline.tasks}
+      method: ${pipeline.methods}
     cmd: >-
       python -m stages.evaluate --config-dir . --config-name params
       evaluate.task=${item.task} evaluate.method=${item.method}

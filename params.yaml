@@ -4,6 +4,48 @@ run:
   experiment: motionfield
   device: auto
   num_threads: 0
+pipeline:
+  tasks:
+  - rotate
+  - track
+  - push
+  - wrench
+  - insert
+  labelers:
+  - estimator
+  - direct
+  - oracle
+  policies:
+  - labeler: estimator
+    head: diffusion
+    variant: full
+  - labeler: direct
+    head: diffusion
+    variant: full
+  - labeler: oracle
+    head: diffusion
+    variant: full
+  - labeler: estimator
+    head: gaussian
+    variant: full
+  - labeler: estimator
+    head: diffusion
+    variant: no_masked_noise
+  - labeler: estimator
+    head: diffusion
+    variant: no_mask_aug
+  methods:
+  - ours
+  - direct
+  - oracle
+  - gaussian
+  - no_masked_noise
+  - no_mask_aug
+  imaps:
+  - full
+  - coords
+  - inv_focal
+  - none
 simgen:
   out_dir: data/simgen
   height: 64
@@ -324,7 +366,7 @@ estimator:
     grad_clip: 1.0
     ema_decay: 0.995
   train:
-    epochs: 6
+    epochs: 4
     batch_size: 16
     val_batch_size: 32
     val_max_samples: 0
@@ -337,6 +379,7 @@ estimator:
   augment:
     native_focal_px: 560.0
     min_mask_pixels: 16
+    max_abs_dz: 0.1
     depth_white:
       enabled: true
       prob: 1.0
@@ -401,7 +444,7 @@ estimator:
       - 40.0
     flow_z_mask_iter:
       enabled: true
-      prob: 1.0
+      prob: 0.5
       iters:
       - 0
       - 15
@@ -657,6 +700,7 @@ eval_estimator:
     max_frames: 45
     arrow_step_px: 6
     arrow_gain: 4.0
+    upscale: 2
   estimator:
     checkpoint: models/estimator/best.pt
     resolution: 0
@@ -684,7 +728,7 @@ policy:
   resume_dir: models/policy_resume
   height: 48
   width: 64
-  view: crop
+  view: full
   crop_margin: 0.15
   crop_min_px: 16
   intrinsics_map: full

@@ -4,6 +4,7 @@
 defaults:
   - _self_
   - run: default
+  - pipeline: default
   - simgen: default
   - sim: default
   - demos: default

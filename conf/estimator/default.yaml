@@ -29,7 +29,7 @@ optim:
   grad_clip: 1.0
   ema_decay: 0.995
 train:
-  epochs: 6
+  epochs: 4
   batch_size: 16
   val_batch_size: 32
   val_max_samples: 0
@@ -42,6 +42,7 @@ train:
 augment:
   native_focal_px: 560.0
   min_mask_pixels: 16
+  max_abs_dz: 0.1
   # Table 3: depth white noise, sigma = LogU[0.01, 1] x 0.2 mm
   depth_white:
     enabled: true
@@ -92,7 +93,7 @@ augment:
   # Table 3: flow-z mask iterations U{0..15}, each U[5%, 10%], shifted by U[1, 50] mm
   flow_z_mask_iter:
     enabled: true
-    prob: 1.0
+    prob: 0.5
     iters: [0, 15]
     area: [0.05, 0.1]
     p_zero: 0.0

@@ -10,6 +10,21 @@ simgen:                   # paper sec. 3.2: 8M samples at 256x256 (~3 TB compres
   num_test: 20000
   samples_per_shard: 128
   workers: 0
+sim:                      # D435 at 640x480, 30 Hz (paper sec. 5); demos 3-5 s at the demonstrator's own speed
+  fps: 30.0
+  msaa_samples: 4
+  round_slices: 28
+  camera:
+    width: 640
+    height: 480
+  hand:
+    speed: 1.0
+demos:                    # paper Table 4
+  num_demos: {rotate: 80, track: 80, push: 80, wrench: 80, insert: 125}
+  max_retries: 50
+waving:                   # paper sec. 5.1: diverse objects and motions
+  num_videos: 60
+  duration_s: 5.0
 estimator:                # appendix A: 48 base channels, AdamW lr 5e-5, weight decay 0.1, batch 48 per GPU
   f_ref: 800.0            # ~ median crop focal length at 256x256
   model:
@@ -29,6 +44,12 @@ estimator:                # appendix A: 48 base channels, AdamW lr 5e-5, weight 
     num_workers: 8
     checkpoint_every_steps: 2000
     log_every_steps: 50
+  augment:                # Table 3 as written: mask iterations on every sample, wrong depth in frame 0 only
+    depth_mask_iter:
+      prob: 1.0
+      p_persistent: 0.0
+    flow_z_mask_iter:
+      prob: 1.0
 label:                    # paper sec. 4: SAM2 + CoTracker3 need local checkpoints (label.segmenter.sam2.checkpoint,
   workers: 0              # label.tracker.cotracker.checkpoint); the defaults keep sim masks + LK so it runs as-is
   labeler:
@@ -46,22 +67,24 @@ evaluate:                 # paper Figure 6 right / Table 2 report rates over ten
   max_steps_factor: 2.0
   video:
     episodes: 3
-sim:                      # D435 at 640x480, 30 Hz (paper sec. 5); demos 3-5 s at the demonstrator's own speed
-  fps: 30.0
-  msaa_samples: 4
-  round_slices: 28
-  camera:
-    width: 640
-    height: 480
-  hand:
-    speed: 1.0
-demos:                    # paper Table 4
-  num_demos: {rotate: 80, track: 80, push: 80, wrench: 80, insert: 125}
-  max_retries: 50
-waving:                   # paper sec. 5.1: diverse objects and motions
-  num_videos: 60
-  duration_s: 5.0
-  augment:                # Table 3 as written: mask iterations on every sample, wrong depth in frame 0 only
-    depth_mask_iter:
-      prob: 1.0
-      p_persistent: 0.0
+policy:                   # appendix A: 48 base channels, 4 down / 4 up, AdamW lr 1e-4, wd 0.01, batch 48, 1000 epochs
+  height: 192             # the segmented full frame (640x480 / 2.5), as the paper
+  width: 256
+  view: full
+  model:
+    base_channels: 48
+    channel_mults: [1, 2, 4, 8, 16]
+  optim:
+    lr: 1.0e-04
+    weight_decay: 0.01
+    batch_size: 48
+    steps: 0
+    epochs: 1000.0
+    warmup_steps: 1000
+    ema_decay: 0.999
+  train:
+    val_max_frames: 512
+    val_batch_size: 64
+    val_every_steps: 5000
+    checkpoint_every_steps: 2000
+    log_every_steps: 50

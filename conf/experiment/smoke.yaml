@@ -2,6 +2,14 @@
 # Preset "smoke": seconds-scale, used by the tests (end-to-end DAG in a test).
 run:
   preset: smoke
+pipeline:                 # the smallest DAG in which every stage runs once
+  tasks: [push]
+  labelers: [estimator, direct]
+  policies:
+    - {labeler: estimator, head: diffusion, variant: full}
+    - {labeler: estimator, head: gaussian, variant: full}
+  methods: [ours, gaussian]
+  imaps: [none]
 simgen:
   height: 32
   width: 32

@@ -14,7 +14,7 @@ estimator:                # = conf/estimator/default.yaml (DESIGN sec. 11: ~2M p
   optim:
     lr: 0.003
   train:
-    epochs: 6
+    epochs: 4
     batch_size: 16
 label:                    # = conf/label/default.yaml: every frame pair, sim masks, LK tracks
   stride: 1
@@ -36,3 +36,6 @@ demos:                    # = conf/demos/default.yaml: 6 human demos per task
 waving:                   # = conf/waving/default.yaml: 8 videos of 3 s
   num_videos: 8
   duration_s: 3.0
+policy:                   # = conf/policy/default.yaml: 48x64 full frame, 8-base 5-level U-Net, 150 steps
+  optim:
+    steps: 150

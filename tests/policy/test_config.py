@@ -60,7 +60,7 @@ def test_command_line_variant_definition():
 
 def test_full_variant_is_identity():
     p = PolicyConfig()
-    assert p.effective() is p and p.model_name == "diffusion"
+    assert p.effective() is p and p.model_name == "diffusion-full"
 
 
 def test_dvc_matrix_matches_the_config():

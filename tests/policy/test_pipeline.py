@@ -79,7 +79,7 @@ def test_predict_at_the_observation_resolution(trained, head):
 
 def test_predict_rejects_bad_observations(trained):
     root, _ = trained
-    policy = Policy.load(root / "models" / "policy" / TASK / LABELER / "gaussian")
+    policy = Policy.load(root / "models" / "policy" / TASK / LABELER / "gaussian-full")
     lv = fake.make_video("test", 98, frames=1)
     obs = _obs(lv)
     with pytest.raises(PolicyInputError, match="empty"):
@@ -127,12 +127,12 @@ def test_resume_after_a_kill_continues_exactly(tmp_path):
     run_stage("train_policy", partial(run, hooks=TrainHooks(message=messages.append)), ov, root=tmp_path)
     assert any("at step 5/12" in m for m in messages)
     assert not list((tmp_path / "models" / "policy_resume").rglob("resume.pt"))
-    resumed = Policy.load(tmp_path / "models" / "policy" / TASK / LABELER / "diffusion").model.state_dict()
+    resumed = Policy.load(tmp_path / "models" / "policy" / TASK / LABELER / "diffusion-full").model.state_dict()
 
     fresh_root = tmp_path / "fresh"
     fake.write_dataset(fresh_root, TASK, LABELER, videos=3, frames=6)
     run_stage("train_policy", run, ov, root=fresh_root)
-    fresh = Policy.load(fresh_root / "models" / "policy" / TASK / LABELER / "diffusion").model.state_dict()
+    fresh = Policy.load(fresh_root / "models" / "policy" / TASK / LABELER / "diffusion-full").model.state_dict()
     assert fresh.keys() == resumed.keys()
     assert all(torch.equal(fresh[k], resumed[k]) for k in fresh)
 

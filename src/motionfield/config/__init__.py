@@ -40,6 +40,7 @@ _COMPONENT_MODULES: tuple[str, ...] = (
 )
 
 _GROUPS: dict[str, type] = {}
+_CHECKS: list = []
 
 
 class ConfigError(ValueError):
@@ -61,6 +62,12 @@ def register_group(name: str, cls: type) -> type:
         raise ValueError(f"config group {name!r} registered twice ({prev.__qualname__}, {cls.__qualname__})")
     _GROUPS[name] = cls
     return cls
+
+
+def register_check(fn):
+    """Register ``fn(cfg)``: a check across groups, run on every validated config (raise ConfigError)."""
+    _CHECKS.append(fn)
+    return fn
 
 
 def groups() -> dict[str, type]:
@@ -102,11 +109,14 @@ def validate(cfg: DictConfig | dict) -> Any:
     base = OmegaConf.structured(schema())
     try:
         merged = OmegaConf.merge(base, cfg)
-        return OmegaConf.to_object(merged)
+        typed = OmegaConf.to_object(merged)
     except ConfigError:
         raise
     except OmegaConfBaseException as err:
         raise ConfigError(_one_line(err)) from None
+    for fn in _CHECKS:
+        fn(typed)
+    return typed
 
 
 class _open:

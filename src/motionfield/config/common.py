@@ -1,7 +1,7 @@
 """Config groups shared by every stage: ``run`` (seed, preset name, tracking) ."""
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 from motionfield.config import check, register_group
 
@@ -33,3 +33,51 @@ class RunConfig:
 
 
 register_group("run", RunConfig)
+
+
+@dataclass
+class PolicySpec:
+    """One policy training of the DAG: which labels, which head, which named variant (``policy.variants``)."""
+
+    labeler: str = "estimator"
+    head: str = "diffusion"
+    variant: str = "full"
+
+
+def _default_policies() -> list[PolicySpec]:
+    return [PolicySpec("estimator", "diffusion", "full"), PolicySpec("direct", "diffusion", "full"),
+            PolicySpec("oracle", "diffusion", "full"), PolicySpec("estimator", "gaussian", "full"),
+            PolicySpec("estimator", "diffusion", "no_masked_noise"),
+            PolicySpec("estimator", "diffusion", "no_mask_aug")]
+
+
+@dataclass
+class PipelineConfig:
+    """The shape of the DAG: the lists the DVC matrices of ``dvc.yaml`` iterate over (``${pipeline.*}``).
+
+    Attributes:
+        tasks: simulated tasks to record, label, train and evaluate.
+        labelers: labelers run on every task's demos.
+        policies: policy trainings per task (labeler x head x variant).
+        methods: evaluated methods per task (names of ``evaluate.methods``; each needs its policy in ``policies``).
+        imaps: intrinsics-map variants of the estimator ablation (paper Fig. 6 middle).
+    """
+
+    tasks: list[str] = field(default_factory=lambda: ["rotate", "track", "push", "wrench", "insert"])
+    labelers: list[str] = field(default_factory=lambda: ["estimator", "direct", "oracle"])
+    policies: list[PolicySpec] = field(default_factory=_default_policies)
+    methods: list[str] = field(default_factory=lambda: ["ours", "direct", "oracle", "gaussian",
+                                                        "no_masked_noise", "no_mask_aug"])
+    imaps: list[str] = field(default_factory=lambda: ["full", "coords", "inv_focal", "none"])
+
+    def __post_init__(self) -> None:
+        for key in ("tasks", "labelers", "policies", "methods", "imaps"):
+            vals = getattr(self, key)
+            check(len(vals) >= 1, f"pipeline.{key}", vals, "must list at least one entry (every stage runs)")
+        for i, p in enumerate(self.policies):
+            check(p.labeler in self.labelers, f"pipeline.policies[{i}].labeler", p.labeler,
+                  f"must be one of pipeline.labelers {self.labelers}")
+        check(len(set(self.tasks)) == len(self.tasks), "pipeline.tasks", self.tasks, "has duplicates")
+
+
+register_group("pipeline", PipelineConfig)

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
-from motionfield.config import check, register_group
+from motionfield.config import check, register_check, register_group
 
 #: Where a method's policy comes from (``motionfield.evaluation.pipeline.POLICY_SOURCES``; a test keeps them equal).
 POLICY_SOURCES: tuple[str, ...] = ("checkpoint", "ground_truth")
@@ -219,3 +219,17 @@ class ReportConfig:
 
 register_group("evaluate", EvaluateConfig)
 register_group("report", ReportConfig)
+
+
+@register_check
+def _pipeline_methods_have_policies(cfg) -> None:
+    """Every evaluated method (``pipeline.methods``) is a known method whose policy the DAG trains."""
+    trained = {(p.labeler, p.head, p.variant) for p in cfg.pipeline.policies}
+    for name in cfg.pipeline.methods:
+        check(name in cfg.evaluate.methods, "pipeline.methods", name,
+              f"unknown method; evaluate.methods has {sorted(cfg.evaluate.methods)}")
+        m = cfg.evaluate.methods[name]
+        if m.source == "checkpoint":
+            check((m.labeler, m.head, m.variant) in trained, "pipeline.methods", name,
+                  f"needs policy {{labeler: {m.labeler}, head: {m.head}, variant: {m.variant}}} "
+                  "in pipeline.policies")

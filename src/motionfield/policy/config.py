@@ -330,12 +330,12 @@ class PolicyConfig:
 
 
 def model_name(head: str, variant: str = FULL_VARIANT) -> str:
-    """``<head>`` for the full variant, else ``<head>-<variant>``."""
-    return head if variant == FULL_VARIANT else f"{head}-{variant}"
+    """``<head>-<variant>`` (e.g. ``diffusion-full``): the folder name dvc.yaml's matrix builds too."""
+    return f"{head}-{variant}"
 
 
 def model_dir(out_dir: str, task: str, labeler: str, head: str, variant: str = FULL_VARIANT) -> str:
-    """Repo-relative folder of one trained policy: ``<out_dir>/<task>/<labeler>/<head>[-<variant>]`` (holds
+    """Repo-relative folder of one trained policy: ``<out_dir>/<task>/<labeler>/<head>-<variant>`` (holds
     ``policy.pt`` and ``metrics.json``). The evaluation stage finds policies with this function."""
     return str(Path(out_dir) / task / labeler / model_name(head, variant))
 

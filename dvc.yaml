@@ -100,10 +100,7 @@ stages:
       - data/simgen
       - data/waving
       - models/estimator
-      - models/estimator_ablation/full
-      - models/estimator_ablation/coords
-      - models/estimator_ablation/inv_focal
-      - models/estimator_ablation/none
+      - models/estimator_ablation   # one model per pipeline.imaps entry
     params:
       - run.seed
       - eval_estimator

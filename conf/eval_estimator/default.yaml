@@ -56,11 +56,7 @@ robustness:
   - 20.0
   max_frames: 0
 ablation:
-  variants:
-  - full
-  - coords
-  - inv_focal
-  - none
+  variants: ${pipeline.imaps}   # the models the train_estimator_ablation matrix trains
   models_dir: models/estimator_ablation
   checkpoint: best.pt
   epochs: 3

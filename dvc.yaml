@@ -157,7 +157,7 @@ stages:
       - policy
     outs:
       - models/policy/${item.task}/${item.policy.labeler}/${item.policy.head}-${item.policy.variant}
-  evaluate:                 # closed-loop rollouts (paper Fig. 6 right, Table 2): one metrics file per task x method
+  evaluate:   # closed-loop rollouts (paper Fig. 6 right, Table 2): one metrics file per task x method
     matrix:
       task: ${pipeline.tasks}
       method: ${pipeline.methods}

@@ -851,6 +851,7 @@ evaluate:
   segmenter: sim
   sim_overrides: []
   policy_seed: 0
+  torch_threads: 1
   control:
     gain: 1.0
     reference: measured

@@ -1,4 +1,4 @@
-"""Benchmark: closed-loop control rate on 2 CPU cores (target >= 10 Hz for the tiny diffusion policy).
+"""Benchmark: closed-loop control rate on a 2-core CPU (target >= 10 Hz for the tiny diffusion policy).
 
 The controller's work per step = segmentation + ``Policy.predict`` + RANSAC/Kabsch + gripper target
 (``ClosedLoop.act``), timed on real observations of the simulated task (recorded along a ground-truth-field
@@ -7,7 +7,10 @@ rollout, so the object masks have realistic sizes). The policy is the trained ti
 same compute). Also measured in the same run: the field -> T_o fit alone (paper: 300-1000 Hz) and the whole loop
 including simulation and rendering (the camera's stand-in).
 
-    .venv/bin/python benchmarks/control_rate.py [--task rotate] [--steps 40] [--threads 2]
+    .venv/bin/python benchmarks/control_rate.py [--task rotate] [--steps 40] [--threads 1]
+
+On a 2-core machine the policy runs on one torch thread (``evaluate.torch_threads``; the default here), the
+simulator and the OS on the other; ``--threads 2`` is slower when the cores are shared.
 """
 from __future__ import annotations
 
@@ -39,7 +42,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--task", default="rotate")
     ap.add_argument("--steps", type=int, default=40)
-    ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument("--threads", type=int, default=1, help="torch threads (evaluate.torch_threads)")
     args = ap.parse_args()
 
     import torch

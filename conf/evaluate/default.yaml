@@ -1,6 +1,6 @@
 # Group `evaluate` (motionfield.evaluation.config.EvaluateConfig): closed-loop rollouts of one method's policy on
 # one task -> <out_dir>/<task>/<method>.json. Every field, at the tiny preset's values. DVC runs it as a matrix
-# over task x method (dvc.yaml). A method picks <policy.out_dir>/<task>/<labeler>/<head>[-<variant>].
+# over pipeline.tasks x pipeline.methods (dvc.yaml). A method picks <policy.out_dir>/<task>/<labeler>/<head>-<variant>.
 task: rotate
 method: ours
 methods:
@@ -19,6 +19,7 @@ min_steps: 10
 segmenter: sim              # masks of the task-relevant objects (label.object / label.target) from the simulator
 sim_overrides: []           # e.g. [distractors=3] or [appearance_seed=7]: the generalisation conditions
 policy_seed: 0
+torch_threads: 1            # 0 = run.num_threads; batch-1 inference is fastest on one thread on a small CPU
 control:
   gain: 1.0                 # commanded motion per step = T_o ** gain
   reference: measured       # measured | commanded: what T_a is applied to

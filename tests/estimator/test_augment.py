@@ -127,11 +127,15 @@ def test_disabled_and_prob_zero_transforms_do_nothing(sample):
 
 
 
-def test_smooth_field_unit_std_and_correlated():
-    f = A.smooth_field((64, 64), 6.0, np.random.default_rng(0))
-    assert f.std() == pytest.approx(1.0, rel=1e-4) and abs(f.mean()) < 1e-5
-    lag1 = np.corrcoef(f[:, :-1].ravel(), f[:, 1:].ravel())[0, 1]
-    assert lag1 > 0.9
+@pytest.mark.parametrize("corr", [1.0, 4.0, 12.0])
+def test_smooth_field_unit_std_and_gaussian_correlation(corr):
+    f = A.smooth_field((96, 96), corr, np.random.default_rng(0))
+    assert f.shape == (96, 96) and f.dtype == np.float32
+    assert f.std() == pytest.approx(1.0, rel=1e-3) and abs(f.mean()) < 1e-4
+    d = int(corr)
+    r = np.mean([np.corrcoef(g[:, :-d].ravel(), g[:, d:].ravel())[0, 1]
+                 for g in (A.smooth_field((96, 96), corr, np.random.default_rng(s)) for s in range(6))])
+    assert r == pytest.approx(np.exp(-d * d / (4 * corr * corr)), abs=0.1)   # Gaussian filter of sigma corr
 
 
 def test_dataset_noise_is_a_function_of_epoch_and_index(samples, est_cfg):
@@ -169,6 +173,7 @@ def test_persistent_depth_artefacts_keep_dz(sample, persistent):
     cfg = AugmentConfig()
     c = cfg.depth_mask_iter
     c.iters, c.area, c.p_zero, c.p_persistent = [1, 1], [0.2, 0.2], 0.0, persistent
+    cfg.max_abs_dz = 0.0
     aug = A.Augmenter(cfg)
     o = aug.apply_only(sample, "depth_mask_iter", np.random.default_rng(1)).observation()
     clean = aug.state(sample).observation()
@@ -176,3 +181,14 @@ def test_persistent_depth_artefacts_keep_dz(sample, persistent):
     assert moved.sum() > 10
     dz_err = np.abs(o["flow"][2] - clean["flow"][2])[moved]
     assert (dz_err.max() < 1e-5) if persistent else (dz_err.min() > 0.02)
+
+
+def test_observation_drops_tracks_with_large_dz_like_the_labeler(sample):
+    cfg = AugmentConfig()
+    cfg.max_abs_dz = 0.1
+    s = A.Augmenter(cfg).state(sample)
+    s.depth1[5:9, :] += 0.2
+    o = s.observation()
+    m = sample["mask"]
+    assert not o["valid"][5:9].any() and o["valid"][m].sum() == (m.sum() - m[5:9].sum())
+    assert np.abs(o["flow"][2]).max() <= 0.1

@@ -10,8 +10,8 @@ from motionfield.estimator.config import TRANSFORM_FIELDS, AugmentConfig, Estima
 
 
 def test_every_transform_block_has_a_registered_transform_and_back():
-    fields = [f.name for f in dataclasses.fields(AugmentConfig) if dataclasses.is_dataclass(f.type) or
-              f.name in TRANSFORM_FIELDS]
+    inst = AugmentConfig()
+    fields = [f.name for f in dataclasses.fields(AugmentConfig) if dataclasses.is_dataclass(getattr(inst, f.name))]
     assert set(TRANSFORM_FIELDS) == set(A.TRANSFORMS) == set(fields)
 
 
@@ -39,16 +39,27 @@ def test_presets_validate(preset):
     assert cfg.estimator.model.base_channels % cfg.estimator.model.group_size == 0
 
 
-@pytest.mark.parametrize("override, needle", [
-    ("estimator.intrinsics_map=polar", "estimator.intrinsics_map='polar'"),
-    ("estimator.augment.depth_white.prob=1.5", "estimator.augment.depth_white.prob=1.5"),
-    ("estimator.augment.depth_mask_iter.area=[0.2,0.1]", "estimator.augment.depth_mask_iter.area"),
-    ("estimator.model.base_channels=12", "estimator.model.base_channels=12"),
-    ("estimator.model.separate_up_blocks=9", "estimator.model.separate_up_blocks=9"),
-    ("estimator.optim.lr=0", "estimator.optim.lr=0"),
-    ("+estimator.augment.depth_white.sigma=1", "sigma"),
+@pytest.fixture(scope="module")
+def composed():
+    return C.compose(preset="smoke")
+
+
+@pytest.mark.parametrize("key, value, needle", [
+    ("estimator.intrinsics_map", "polar", "estimator.intrinsics_map='polar'"),
+    ("estimator.augment.depth_white.prob", 1.5, "estimator.augment.depth_white.prob=1.5"),
+    ("estimator.augment.depth_mask_iter.area", [0.2, 0.1], "estimator.augment.depth_mask_iter.area"),
+    ("estimator.model.base_channels", 12, "estimator.model.base_channels=12"),
+    ("estimator.model.separate_up_blocks", 9, "estimator.model.separate_up_blocks=9"),
+    ("estimator.optim.lr", 0.0, "estimator.optim.lr=0"),
+    ("estimator.norm.flow_scaling", "metres", "estimator.norm.flow_scaling='metres'"),
+    ("estimator.augment.depth_white.sigma", 1.0, "sigma"),
 ])
-def test_bad_values_fail_with_one_line(override, needle):
+def test_bad_values_fail_with_one_line(composed, key, value, needle):
+    from omegaconf import OmegaConf
+
+    cfg = composed.copy()
+    OmegaConf.set_struct(cfg, False)
+    OmegaConf.update(cfg, key, value, force_add=True)
     with pytest.raises(C.ConfigError) as e:
-        C.load([override], preset="smoke")
+        C.validate(cfg)
     assert needle in str(e.value) and "\n" not in str(e.value)

@@ -20,6 +20,9 @@ def test_stage_trains_writes_checkpoints_and_logs_to_mlflow(tmp_path):
     assert sorted(p.name for p in out.iterdir()) == ["best.pt", "last.pt", "metrics.json"]
     assert not (tmp_path / "models/estimator_resume").exists()
     model = MotionFieldEstimator.load(out / "best.pt")
+    from motionfield.estimator.model import read_checkpoint
+
+    assert read_checkpoint(out / "best.pt")["data"]["height"] == 32
     s = fake_sample(np.random.default_rng(0), 32, 32)
     flow = np.concatenate([s["flow"], (s["depth1"] - s["depth0"])[None]])
     d, m = model.predict(s["depth0"], flow, s["mask"], s["K"])
@@ -37,15 +40,21 @@ def test_stage_trains_writes_checkpoints_and_logs_to_mlflow(tmp_path):
     assert {"estimator/best.pt", "val/epoch_001.png", "augment/transforms.png"} <= arts
 
 
-def test_bad_datasets_fail_with_one_clear_error(tmp_path):
+def test_bad_datasets_fail_with_one_clear_error(tmp_path, smoke_cfg):
+    from motionfield.stage import StageContext
+
+    def ctx(root):
+        return StageContext(stage="train_estimator", repo_root=root, out_root=root, quiet=True)
+
     with pytest.raises(SimgenNotFoundError, match="no simgen manifest"):
-        run_stage("train_estimator", run, [], preset="smoke", root=tmp_path)
+        run(smoke_cfg, ctx(tmp_path))
     write_fake_dataset(tmp_path / "v2/data/simgen", COUNTS, format_version=2)
     with pytest.raises(SimgenDataError, match="format_version 2"):
-        run_stage("train_estimator", run, [], preset="smoke", root=tmp_path / "v2")
+        run(smoke_cfg, ctx(tmp_path / "v2"))
     write_fake_dataset(tmp_path / "empty/data/simgen", {"train": 16, "val": 0, "test": 0})
     with pytest.raises(SimgenDataError, match="split 'val' is empty"):
-        run_stage("train_estimator", run, [], preset="smoke", root=tmp_path / "empty")
+        run(smoke_cfg, ctx(tmp_path / "empty"))
+    assert not (tmp_path / "models").exists()
 
 
 def test_resume_key_ignores_logging_knobs_but_not_content(smoke_cfg):

@@ -67,6 +67,7 @@ def test_sampler_splits_ranks_disjointly_and_skips_for_resume():
         EpochSampler([3], 4, seed=0)
 
 
+@pytest.mark.slow
 def test_training_reduces_the_loss(cfg, samples, tmp_path):
     tr = _trainer(cfg, samples, tmp_path)
     tr.total_steps = 10 ** 6

@@ -148,3 +148,35 @@ def test_act_holds_when_the_policy_cannot_see_the_object():
     target, out, status = loop.act(Obs(), Obs.T_bg, np.random.default_rng(0), 0)
     assert status == "not_visible" and out is None
     np.testing.assert_array_equal(target, Obs.T_bg)
+
+
+def test_action_agreement_of_a_motion_with_itself_and_its_opposite():
+    from motionfield.evaluation.closed_loop import action_agreement, summarise_agreement
+
+    T = make_T(so3_exp([0.0, 0.0, 0.1]), [0.01, 0.0, 0.0])
+    c = np.array([0.0, 0.0, 0.5])
+    cos, ratio, ang = action_agreement(T, T, c)
+    assert cos == pytest.approx(1.0) and ratio == pytest.approx(1.0) and ang == pytest.approx(0.0, abs=1e-7)
+    back = invert(T)
+    cos, ratio, ang = action_agreement(back, T, c)
+    assert cos < -0.99 and ang == pytest.approx(0.2)
+    s = summarise_agreement([(1.0, 2.0, 0.0), (0.0, 4.0, np.pi), (np.nan, np.nan, 0.0)])
+    assert s["action_cosine"] == 0.5 and s["action_gain"] == 3.0 and s["action_rot_err_deg"] == pytest.approx(60)
+    assert summarise_agreement([])["action_cosine"] is None
+
+
+def test_path_reference_locates_progress_and_the_demonstrated_motion():
+    from motionfield.evaluation.closed_loop import PathReference
+    from motionfield.sim.paths import Linear, Plan, Timed
+
+    T0, T1 = np.eye(4), make_T(so3_exp([0.0, 0.0, 0.5]), [0.2, 0.0, 0.0])
+    plan = Plan([Timed(Linear(T0, T1), 2.0)])
+    ref = PathReference(plan, fps=10.0)
+    assert ref.locate(plan.pose(1.0)) == pytest.approx(1.0, abs=0.011)
+    assert ref.progress == pytest.approx(0.5, abs=0.01)
+    off = plan.pose(1.0).copy()
+    off[1, 3] += 0.01  # 1 cm beside the path: same progress
+    assert ref.locate(off) == pytest.approx(1.0, abs=0.011)
+    M = ref.demonstrated_motion(plan.pose(1.0))
+    np.testing.assert_allclose(M @ plan.pose(1.0), plan.pose(1.1), atol=1e-9)
+    assert ref.locate(T0) >= 1.0 - ref.backtrack - 1e-9  # progress does not jump back to the start

@@ -23,13 +23,17 @@ def test_camera_frame_motion_moves_the_held_object_as_seen_by_the_camera(rotate_
     about the camera's optical axis); the object's pose in the simulator's camera frame changes by T_o."""
     env = rotate_env
     obs = env.reset(100000, agent="robot")
+    lifted = obs.T_bg.copy()
+    lifted[2, 3] += 0.05  # off the table first: the test motion must not run into it
+    for _ in range(4):
+        obs = env.step_to(lifted)
     T_co0 = obs.poses["object"]
     ang = np.radians(8.0)
     R = np.array([[np.cos(ang), -np.sin(ang), 0], [np.sin(ang), np.cos(ang), 0], [0, 0, 1]])
     c = T_co0[:3, 3]
     T_o = make_T(R, c - R @ c + np.array([0.0, -0.02, -0.01]))  # rotate about the object's centre, then shift
     target = gripper_target(obs.T_bg, obs.T_bc, T_o)
-    for _ in range(4):  # the target is within the step limits; extra steps let the weld settle
+    for _ in range(5):  # the target is within the step limits; extra steps let the weld settle
         obs = env.step_to(target)
     expected = T_o @ T_co0
     got = obs.poses["object"]

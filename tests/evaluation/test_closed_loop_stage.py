@@ -72,3 +72,16 @@ def test_evaluate_config_errors_are_one_line():
     assert evaluation_sim_config(cfg.sim, ["distractors=2"]).distractors == 2
     with pytest.raises(ConfigError, match="evaluate.sim_overrides"):
         evaluation_sim_config(cfg.sim, ["no_such_key=1"])
+
+
+@pytest.mark.parametrize("preset", ["smoke", "tiny", "paper"])
+def test_every_dag_method_has_its_policy_trained(preset):
+    """Each ``pipeline.methods`` entry is an ``evaluate.methods`` entry whose policy ``pipeline.policies`` trains
+    (so the evaluate matrix of dvc.yaml finds every checkpoint it needs)."""
+    cfg = load(preset=preset)
+    trained = {(p.labeler, p.head, p.variant) for p in cfg.pipeline.policies}
+    for m in cfg.pipeline.methods:
+        assert m in cfg.evaluate.methods, f"pipeline.methods names {m!r}, not in evaluate.methods"
+        spec = cfg.evaluate.methods[m]
+        if spec.source == "checkpoint":
+            assert (spec.labeler, spec.head, spec.variant) in trained, f"{preset}: no training for method {m}"

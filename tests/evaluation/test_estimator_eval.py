@@ -95,6 +95,8 @@ def test_eval_estimator_stage_writes_metrics_plots_and_ablation(tmp_path):
     assert w["translation_mse_reduction"] == pytest.approx(
         1 - w["estimator"]["translation_mse"] / w["direct"]["translation_mse"])
     assert metrics["waving.translation_mse_reduction"] == pytest.approx(w["translation_mse_reduction"])
+    assert w["common"]["direct"]["pairs"] <= 8 and "translation_mse_reduction" in w["common"]
+    assert w["estimator"]["field_epe_mm"] > 0 and w["direct"]["depth_err_mm"] >= 0
     assert res["synthetic"]["samples"]["count"] == 12
     assert res["synthetic"]["direct"]["motion_coverage"] < 1.0
     assert res["robustness"]["std_mm"] == [0.0, 10.0] and len(res["robustness"]["direct"]["translation_mse"]) == 2

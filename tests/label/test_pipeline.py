@@ -47,7 +47,7 @@ def test_label_stage_end_to_end_on_authors_format(tmp_path):
     vids = tmp_path / "my_videos"
     masks, motion = write_authors_clip(vids)
     metrics = run_stage("label", run, [f"label.videos={vids}", "label.task=demo", "label.labeler.name=direct",
-                                       "label.segmenter.name=grabcut", "label.tracker.name=lk"],
+                                       "label.segmenter.name=grabcut", "label.tracker.name=lk", "label.max_frames=0"],
                         preset="smoke", root=tmp_path)
     man, videos = open_labels(tmp_path / "data/labels/demo/direct")
     assert man["videos"] == ["clip01"] and man["frames"] == 5 and man["segmenter"] == "grabcut"

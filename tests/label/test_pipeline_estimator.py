@@ -8,8 +8,8 @@ from motionfield.config import ConfigError
 from motionfield.geometry import crop_resize_K, make_K, project, square_box_around_mask
 from motionfield.label.config import LabelersConfig
 from motionfield.label.dataset import open_labels
-from motionfield.label.estimator_labeler import Crop, EstimatorLabeler, EstimatorLabelerConfig, rasterize_in_crop, \
-    sample_on_mask
+from motionfield.label.estimator_labeler import Crop, EstimatorLabeler, EstimatorLabelerConfig, checkpoint_resolution, \
+    rasterize_in_crop, sample_on_mask
 from motionfield.label.labelers import LABELERS, build_labeler
 from motionfield.label.pipeline import run
 from motionfield.label.sampling import SamplingConfig, sample_object_points
@@ -68,10 +68,14 @@ def test_estimator_labeler_is_registered_and_configurable():
         build_labeler(LabelersConfig(name="estimator", estimator=EstimatorLabelerConfig(checkpoint="/nope.pt")))
 
 
-def test_estimator_labels_the_whole_mask_and_batches_like_single_calls(ckpt):
+def test_estimator_labels_the_whole_mask_and_batches_like_single_calls():
+    from motionfield.config import load
+    from motionfield.estimator.model import MotionFieldEstimator
+
     v = plate_video(num_frames=4)
     m = v.masks["object"]
-    lab = EstimatorLabeler(EstimatorLabelerConfig(checkpoint=str(ckpt)))
+    model = MotionFieldEstimator(load(preset="smoke").estimator)  # fresh weights: mechanics only
+    lab = EstimatorLabeler(EstimatorLabelerConfig(resolution=32), model=model)
     assert lab.size == 32 and lab.dense_tracks
     tr = LucasKanadeTracker()
     rng = np.random.default_rng(0)
@@ -93,6 +97,7 @@ def test_label_stage_with_the_estimator_on_a_project_format_video(ckpt, tmp_path
     write_video(plate_video(num_frames=5, name="ep0"), vids / "ep0")
     metrics = run_stage("label", run, [f"label.videos={vids}", "label.task=plate", "label.labeler.name=estimator",
                                        f"label.labeler.estimator.checkpoint={ckpt}"], preset="smoke", root=tmp_path)
+    assert checkpoint_resolution(ckpt) == 32  # the smoke estimator's training resolution, from its checkpoint
     man, (lv,) = open_labels(tmp_path / "data/labels/plate/estimator")
     assert man["labeler"] == "estimator" and man["frames"] == 4 and len(lv) == 4
     assert np.isfinite(lv.T_gt).all() and lv.valid.sum() > 0

@@ -17,8 +17,9 @@ from abc import ABC, abstractmethod
 from dataclasses import dataclass
 from typing import Callable, ClassVar
 
+import cv2
 import numpy as np
-from scipy import ndimage
+from scipy import fft as sfft
 
 from motionfield.estimator.config import TRANSFORM_FIELDS, AugmentConfig
 
@@ -36,6 +37,7 @@ class AugState:
         visible: bool, ground truth: the tracked point is visible in frame 1 (read only).
         px_scale: model pixels per native pixel.
         min_mask_pixels: transforms that shrink the mask keep at least this many pixels.
+        max_abs_dz: the observation drops tracks with |dz| above this (m; 0 = keep all), like the labeler.
     """
 
     mask: np.ndarray
@@ -46,6 +48,7 @@ class AugState:
     visible: np.ndarray
     px_scale: float
     min_mask_pixels: int = 16
+    max_abs_dz: float = 0.0
 
     @property
     def shape(self) -> tuple[int, int]:
@@ -56,7 +59,8 @@ class AugState:
         return float(native) * self.px_scale
 
     @classmethod
-    def from_sample(cls, sample: dict, native_focal_px: float, min_mask_pixels: int = 16) -> "AugState":
+    def from_sample(cls, sample: dict, native_focal_px: float, min_mask_pixels: int = 16,
+                    max_abs_dz: float = 0.0) -> "AugState":
         """Clean state of a simgen sample dict (keys depth0, mask, K, flow, depth1, visible)."""
         mask = np.asarray(sample["mask"], dtype=bool)
         depth0 = np.where(mask, np.asarray(sample["depth0"], dtype=np.float32), 0.0).astype(np.float32)
@@ -69,18 +73,23 @@ class AugState:
             visible=np.asarray(sample["visible"], dtype=bool),
             px_scale=float(np.asarray(sample["K"])[0, 0]) / native_focal_px,
             min_mask_pixels=min_mask_pixels,
+            max_abs_dz=max_abs_dz,
         )
 
     def observation(self) -> dict[str, np.ndarray]:
         """The model inputs: depth (H,W) m (0 off-mask / holes), flow (3,H,W) = (du px, dv px, dz m), valid.
 
-        A track is valid where it was reported, is on the mask, and both depths exist; invalid tracks are 0.
+        A track is valid where it was reported, is on the mask, both depths exist and |dz| <= max_abs_dz (when
+        set); invalid tracks are 0.
         """
         m = self.mask
         depth = np.where(m, self.depth0, 0.0).astype(np.float32)
         valid = (self.valid & m & (depth > 0) & (self.depth1 > 0) & np.isfinite(self.flow).all(axis=0)
                  & np.isfinite(self.depth1) & np.isfinite(depth))
         dz = np.where(valid, self.depth1 - depth, 0.0)
+        if self.max_abs_dz > 0:
+            valid &= np.abs(dz) <= self.max_abs_dz
+            dz = np.where(valid, dz, 0.0)
         flow = np.where(valid[None], np.concatenate([self.flow, dz[None]], axis=0), 0.0).astype(np.float32)
         return {"depth": depth, "flow": flow, "mask": m.copy(), "valid": valid}
 
@@ -92,24 +101,34 @@ def log_uniform(rng: np.random.Generator, lo: float, hi: float) -> float:
 
 def smooth_field(shape: tuple[int, int], corr_px: float, rng: np.random.Generator) -> np.ndarray:
     """Zero-mean, unit-std Gaussian random field (H, W) float32 with Gaussian correlation length ``corr_px``
-    (filter sigma, pixels), via FFT filtering of white noise."""
+    (filter sigma, pixels): FFT-filtered white noise, drawn on a grid coarsened to ~2 samples per ``corr_px``
+    and bilinearly upsampled (cheap at any resolution)."""
     h, w = shape
-    white = rng.standard_normal((h, w))
-    fy = np.fft.fftfreq(h)[:, None]
-    fx = np.fft.rfftfreq(w)[None, :]
-    spec = np.fft.rfft2(white) * np.exp(-2.0 * (np.pi * corr_px) ** 2 * (fx ** 2 + fy ** 2))
-    field = np.fft.irfft2(spec, s=(h, w))
+    f = max(1, int(corr_px // 2))
+    hl, wl = (h, w) if f == 1 else (-(-h // f) + 1, -(-w // f) + 1)
+    white = rng.standard_normal((hl, wl), dtype=np.float32)
+    fy = sfft.fftfreq(hl)[:, None]
+    fx = sfft.rfftfreq(wl)[None, :]
+    spec = sfft.rfft2(white) * np.exp(-2.0 * (np.pi * corr_px / f) ** 2 * (fx ** 2 + fy ** 2)).astype(np.float32)
+    field = sfft.irfft2(spec, s=(hl, wl)).astype(np.float32)
+    if f > 1:
+        field = cv2.resize(field, (wl * f, hl * f), interpolation=cv2.INTER_LINEAR)[:h, :w]
     field -= field.mean()
     std = field.std()
-    return (field / std if std > 0 else field).astype(np.float32)
+    return field / std if std > 0 else field
 
 
 def boundary_band(mask: np.ndarray, width_px: float) -> np.ndarray:
-    """Mask pixels within ``width_px`` (>= 1 pixel) of the mask's outside (H, W) bool."""
+    """Mask pixels within ``width_px`` (>= 1 pixel) of the mask's outside (H, W) bool (the image border counts
+    as outside): the mask minus its erosion by a disc of that radius."""
     if not mask.any():
         return mask.copy()
-    dist = ndimage.distance_transform_edt(np.pad(mask, 1))[1:-1, 1:-1]
-    return mask & (dist <= max(1.0, width_px))
+    r = max(1.0, float(width_px))
+    k = int(np.floor(r))
+    yy, xx = np.mgrid[-k:k + 1, -k:k + 1]
+    disc = ((yy ** 2 + xx ** 2) <= r * r).astype(np.uint8)
+    inner = cv2.erode(mask.astype(np.uint8), disc, borderType=cv2.BORDER_CONSTANT, borderValue=0)
+    return mask & (inner == 0)
 
 
 def shift_bool(mask: np.ndarray, dy: int, dx: int) -> np.ndarray:
@@ -264,7 +283,7 @@ class FlowXYWhite(AugTransform):
 
     def __call__(self, s, rng):
         sigma = s.px(self.cfg.sigma_px * log_uniform(rng, *self.cfg.log_scale))
-        s.flow += (sigma * rng.standard_normal(s.flow.shape)).astype(np.float32)
+        s.flow += sigma * rng.standard_normal(s.flow.shape, dtype=np.float32)
 
 
 @register("flow_z_white")
@@ -477,7 +496,7 @@ class Augmenter:
         return [t.name for t in self.transforms]
 
     def state(self, sample: dict) -> AugState:
-        return AugState.from_sample(sample, self.cfg.native_focal_px, self.cfg.min_mask_pixels)
+        return AugState.from_sample(sample, self.cfg.native_focal_px, self.cfg.min_mask_pixels, self.cfg.max_abs_dz)
 
     def __call__(self, sample: dict, rng: np.random.Generator) -> AugState:
         """Noisy state of a clean sample (see ``AugState.observation`` for the model inputs)."""

@@ -87,7 +87,7 @@ class MaskIterConfig:
 
 
 def _flow_z_mask_iter() -> MaskIterConfig:
-    return MaskIterConfig(prob=1.0, area=[0.05, 0.10], p_zero=0.0, shift_m=[0.001, 0.05], p_positive=0.5,
+    return MaskIterConfig(prob=0.5, area=[0.05, 0.10], p_zero=0.0, shift_m=[0.001, 0.05], p_positive=0.5,
                           p_persistent=0.0)
 
 
@@ -209,10 +209,13 @@ class AugmentConfig:
         native_focal_px: focal length (px) of the full-resolution camera the crops come from; pixel-unit noise
             is scaled by ``fx_model / native_focal_px`` (simgen: 640x480 at 40-55 deg -> fy 460-660).
         min_mask_pixels: transforms that shrink the mask never leave fewer pixels than this.
+        max_abs_dz: tracks with |dz| above this (metres) are dropped from the input, as the labeler's General Flow
+            filter drops them (``labeler.*.max_abs_dz``); 0 = keep all.
     """
 
     native_focal_px: float = 560.0
     min_mask_pixels: int = 16
+    max_abs_dz: float = 0.1
     depth_white: WhiteNoiseConfig = field(default_factory=WhiteNoiseConfig)
     depth_correlated: CorrelatedNoiseConfig = field(default_factory=CorrelatedNoiseConfig)
     depth_boundary: BoundaryMaskConfig = field(default_factory=BoundaryMaskConfig)
@@ -236,6 +239,7 @@ class AugmentConfig:
         p = "estimator.augment"
         check(self.native_focal_px > 0, f"{p}.native_focal_px", self.native_focal_px, "must be > 0")
         check(self.min_mask_pixels >= 1, f"{p}.min_mask_pixels", self.min_mask_pixels, "must be >= 1")
+        check(self.max_abs_dz >= 0, f"{p}.max_abs_dz", self.max_abs_dz, "must be >= 0 (0 = off)")
         for name in TRANSFORM_FIELDS:
             _check_transform(f"{p}.{name}", getattr(self, name))
 
@@ -397,7 +401,7 @@ class TrainConfig:
         resume: continue from the resume checkpoint of an interrupted run with the same config and data.
     """
 
-    epochs: int = 6
+    epochs: int = 4
     batch_size: int = 16
     val_batch_size: int = 32
     val_max_samples: int = 0

@@ -29,9 +29,15 @@ def resume_key(cfg: Any, manifest: dict, world: int) -> str:
         for k in path[:-1]:
             d = d[k]
         d.pop(path[-1], None)
-    data = {k: manifest.get(k) for k in ("config_hash", "counts", "height", "width", "seed", "format_version")}
+    data = data_info(manifest)
     blob = json.dumps({"estimator": est, "seed": cfg.run.seed, "data": data, "world": world}, sort_keys=True)
     return hashlib.sha256(blob.encode()).hexdigest()[:16]
+
+
+def data_info(manifest: dict) -> dict:
+    """What a checkpoint records about its training data (the labeler reads the resolution from it)."""
+    return {k: manifest.get(k) for k in ("height", "width", "config_hash", "counts", "seed", "format_version",
+                                         "view")}
 
 
 def _threads(cfg: Any, dist: Dist, device: torch.device) -> None:
@@ -59,7 +65,8 @@ def run(cfg: Any, ctx: Any) -> dict[str, float]:
             log.figure(lambda: augmentation_figure(val[0], ec.augment, cfg.run.seed), "augment/transforms.png")
         trainer = Trainer(ec, to_dict(cfg), train, val, seed=cfg.run.seed, out_dir=ctx.out(ec.out_dir),
                           resume_dir=ctx.out(ec.resume_dir) / key, resume_key=key, device=device, dist=dist,
-                          logger=log, figure_fn=lambda m, ds: prediction_figure(m, ds, ec.train.figures))
+                          logger=log, figure_fn=lambda m, ds: prediction_figure(m, ds, ec.train.figures),
+                          data_info=data_info(manifest))
         log.metrics({"estimator/num_parameters": float(sum(p.numel() for p in trainer.model.parameters()))})
         result = trainer.fit()
         if dist.main:

@@ -267,18 +267,21 @@ class Trainer:
         train_source, val_source: random-access sample sequences (simgen split readers).
         seed: run seed. out_dir: final outputs (written atomically at the end). resume_dir: this run's resume
             folder; resume_key: identity of (config, data, seed, world size) a resume checkpoint must match.
-            device, dist: where to run. logger: MLflow reporting.
+            device, dist: where to run. logger: MLflow reporting. data_info: what checkpoints record about the
+            training data (simgen manifest: height, width, config_hash, counts, ...).
         figure_fn: ``(model, val_dataset) -> matplotlib figure`` drawn after each validation (optional).
     """
 
     def __init__(self, cfg: EstimatorConfig, full_config: dict, train_source: Sequence[dict],
                  val_source: Sequence[dict], *, seed: int, out_dir: Path, resume_dir: Path, resume_key: str = "",
                  device: torch.device, dist: Dist = Dist(), logger: Logger | None = None,
+                 data_info: dict | None = None,
                  figure_fn: Callable[[MotionFieldEstimator, EstimatorDataset], Any] | None = None):
         self.cfg, self.full_config, self.seed = cfg, full_config, int(seed)
         self.out_dir, self.resume_dir, self.resume_key = Path(out_dir), Path(resume_dir), str(resume_key)
         self.device, self.dist = device, dist
         self.log = logger or Logger()
+        self.data_info = dict(data_info or {})
         self.figure_fn = figure_fn
         tc = cfg.train
         self.amp = bool(tc.amp) and device.type == "cuda"
@@ -406,7 +409,7 @@ class Trainer:
             "format": CHECKPOINT_FORMAT, "format_version": CHECKPOINT_VERSION,
             "estimator_config": to_dict(self.cfg), "config": self.full_config,
             "normalisation": to_dict(self.cfg.norm), "intrinsics_map": self.cfg.intrinsics_map,
-            "model": self.ema.module.state_dict(), "metrics": dict(metrics),
+            "model": self.ema.module.state_dict(), "metrics": dict(metrics), "data": self.data_info,
             "step": self.state.step, "epoch": self.state.epoch,
         }
 

@@ -21,8 +21,9 @@ from motionfield.estimator.config import TRANSFORM_FIELDS, AugmentConfig  # noqa
 
 def _show(ax, img, title: str, cmap: str, vmin: float | None = None, vmax: float | None = None,
           mask: np.ndarray | None = None):
-    """Draw ``img`` where ``mask`` (white elsewhere) with fixed colour limits."""
+    """Draw ``img`` where ``mask`` (grey elsewhere) with fixed colour limits."""
     img = np.where(mask, img, np.nan) if mask is not None else img
+    ax.set_facecolor("0.82")  # off-mask pixels (NaN) show the grey background
     im = ax.imshow(img, cmap=cmap, vmin=vmin, vmax=vmax, interpolation="nearest")
     if title:
         ax.set_title(title, fontsize=7)
@@ -89,9 +90,10 @@ def augmentation_figure(sample: dict, cfg: AugmentConfig, seed: int = 0,
 
 
 def prediction_figure(model, dataset, n: int = 4):
-    """Rows = the first ``n`` samples of ``dataset`` (an EstimatorDataset): input depth, input dz, predicted and
+    """Rows = ``n`` samples spread over ``dataset`` (an EstimatorDataset): input depth, input dz, predicted and
     true depth, predicted and true |motion|, motion error (mm)."""
-    items = [dataset[i] for i in range(min(n, len(dataset)))]
+    idx = np.unique(np.linspace(0, len(dataset) - 1, min(n, len(dataset))).round().astype(int))
+    items = [dataset[int(i)] for i in idx]
     stack = {k: np.stack([it[k] for it in items]) for k in ("depth", "flow", "mask", "valid", "K")}
     pd, pm = model.predict_batch(stack["depth"], stack["flow"], stack["mask"], stack["K"], stack["valid"])
     fig, axes = plt.subplots(len(items), 7, figsize=(11, 1.7 * len(items)), squeeze=False)
@@ -109,7 +111,7 @@ def prediction_figure(model, dataset, n: int = 4):
         _show(axes[r, 5], gm, "GT |motion| (mm)", "magma", 0, vmax, m)
         err = np.linalg.norm(pm[r] - it["gt_motion"], axis=0) * 1000
         epe = float(err[m].mean()) if m.any() else float("nan")
-        _show(axes[r, 6], err, f"error (mean {epe:.2f} mm)", "magma", 0, max(1.0, vmax / 4), m)
+        _show(axes[r, 6], err, f"error (mean {epe:.2f} mm)", "viridis", 0, max(1.0, vmax / 2), m)
     fig.tight_layout(pad=0.3)
     return fig
 

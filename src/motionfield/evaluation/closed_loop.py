@@ -25,7 +25,7 @@ from typing import Any, Protocol
 import numpy as np
 
 from motionfield.evaluation.config import ControlConfig, RolloutVideoConfig
-from motionfield.geometry import GeometryError, conjugate, ransac_kabsch, twist_exp, twist_log, unproject
+from motionfield.geometry import GeometryError, conjugate, invert, ransac_kabsch, twist_exp, twist_log, unproject
 from motionfield.label.registry import Registry
 from motionfield.policy.policy import Observation as PolicyObservation
 from motionfield.policy.policy import PolicyInputError, PolicyOutput
@@ -44,7 +44,11 @@ class NoActionError(RuntimeError):
 
 # ------------------------------------------------------------------------------------------------ segmenters
 class Segmenter(ABC):
-    """One camera frame -> (object mask, target mask), both (H,W) bool."""
+    """One camera frame -> (object mask, target mask), both (H,W) bool, of the objects named
+    ``object_name`` (the manipulated one) and ``target_name``."""
+
+    def __init__(self, object_name: str = "object", target_name: str = "target"):
+        self.object_name, self.target_name = object_name, target_name
 
     @abstractmethod
     def __call__(self, obs: SimObservation) -> tuple[np.ndarray, np.ndarray]: ...
@@ -60,9 +64,6 @@ SEGMENTERS: Registry[Segmenter] = Registry("closed-loop segmenter")
 class SimMaskSegmenter(Segmenter):
     """The simulator's segmentation of the task-relevant objects (the paper ensures correct segmentation during
     evaluation, restarting a trial otherwise). ``target`` absent from the frame -> an all-False mask."""
-
-    def __init__(self, object_name: str = "object", target_name: str = "target"):
-        self.object_name, self.target_name = object_name, target_name
 
     def __call__(self, obs: SimObservation) -> tuple[np.ndarray, np.ndarray]:
         if self.object_name not in obs.masks:
@@ -143,6 +144,34 @@ def gripper_target(T_bg: np.ndarray, T_bc: np.ndarray, T_o: np.ndarray) -> np.nd
     return conjugate(T_bc, T_o) @ np.asarray(T_bg, np.float64)
 
 
+def action_agreement(T_pred: np.ndarray, T_ref: np.ndarray, centre: np.ndarray) -> tuple[float, float, float]:
+    """How a commanded object motion compares with a reference one (both (4,4), camera frame), at the object's
+    centre (3,) m: (cosine of the two centre displacements, |pred| / |ref| displacement, rotation angle between
+    the two rotations in rad). The cosine is NaN when either displacement is below 0.1 mm."""
+    c = np.asarray(centre, np.float64)
+    d_pred = T_pred[:3, :3] @ c + T_pred[:3, 3] - c
+    d_ref = T_ref[:3, :3] @ c + T_ref[:3, 3] - c
+    n_pred, n_ref = float(np.linalg.norm(d_pred)), float(np.linalg.norm(d_ref))
+    cos = float(d_pred @ d_ref / (n_pred * n_ref)) if min(n_pred, n_ref) > 1e-4 else float("nan")
+    ratio = n_pred / n_ref if n_ref > 1e-4 else float("nan")
+    R = T_pred[:3, :3].T @ T_ref[:3, :3]
+    angle = float(np.arccos(np.clip((np.trace(R) - 1.0) / 2.0, -1.0, 1.0)))
+    return cos, ratio, angle
+
+
+def summarise_agreement(agreement: list[tuple[float, float, float]]) -> dict[str, float | None]:
+    """Mean direction cosine, median magnitude ratio and mean rotation error (deg) of :func:`action_agreement`
+    triples (None where no step gives a finite value)."""
+    a = np.asarray(agreement, np.float64).reshape(-1, 3)
+
+    def stat(fn, col: np.ndarray) -> float | None:
+        col = col[np.isfinite(col)]
+        return float(fn(col)) if col.size else None
+
+    return {"action_cosine": stat(np.mean, a[:, 0]), "action_gain": stat(np.median, a[:, 1]),
+            "action_rot_err_deg": stat(np.mean, np.degrees(a[:, 2]))}
+
+
 # ------------------------------------------------------------------------------------------ path deviation
 def path_points(plan: Any, spacing_s: float = 0.01) -> np.ndarray:
     """Object positions (N,3) of a demonstrated path (``sim.paths.Plan``: ``pose(t)``, ``duration``), every
@@ -157,6 +186,45 @@ def path_deviation(positions: np.ndarray, reference: np.ndarray) -> np.ndarray:
     Q = np.asarray(reference, np.float64)
     d2 = ((P[:, None, :] - Q[None, :, :]) ** 2).sum(-1)
     return np.sqrt(d2.min(axis=1))
+
+
+class PathReference:
+    """The demonstrated path as a reference for the robot's state: where along it the object is, and how the
+    demonstrator moved the object from there.
+
+    plan: ``sim.paths.Plan`` of object poses (base frame); fps: control rate; spacing_s: path sampling;
+    rot_weight_m: metres a radian of orientation difference counts as when finding the nearest path pose.
+    Progress is monotone up to ``backtrack_s`` (a path that revisits a pose does not send it back).
+    """
+
+    def __init__(self, plan: Any, fps: float, spacing_s: float = 0.01, rot_weight_m: float = 0.05,
+                 backtrack_s: float = 0.2):
+        self.plan, self.dt, self.spacing = plan, 1.0 / float(fps), float(spacing_s)
+        n = int(np.ceil(plan.duration / spacing_s)) + 1
+        self.times = np.minimum(np.arange(n) * spacing_s, plan.duration)
+        poses = np.stack([plan.pose(t) for t in self.times])
+        self.P, self.R = poses[:, :3, 3], poses[:, :3, :3]
+        self.rot_weight, self.backtrack = float(rot_weight_m), float(backtrack_s)
+        self.t = 0.0
+
+    def locate(self, T_bo: np.ndarray) -> float:
+        """Path time (s) of the path pose nearest to object pose ``T_bo`` (4,4); updates the progress."""
+        ok = self.times >= self.t - self.backtrack
+        cos = np.clip((np.einsum("nij,ij->n", self.R, T_bo[:3, :3]) - 1.0) / 2.0, -1.0, 1.0)
+        d = np.linalg.norm(self.P - T_bo[:3, 3], axis=1) + self.rot_weight * np.arccos(cos)
+        self.t = float(self.times[np.flatnonzero(ok)[np.argmin(d[ok])]])
+        return self.t
+
+    @property
+    def progress(self) -> float:
+        """Fraction (0..1) of the demonstrated path's duration reached."""
+        return self.t / self.plan.duration if self.plan.duration > 0 else 1.0
+
+    def demonstrated_motion(self, T_bo: np.ndarray) -> np.ndarray:
+        """The demonstrator's object motion over one control step (4,4, base frame) from the path pose nearest
+        to ``T_bo``."""
+        t = self.locate(T_bo)
+        return self.plan.pose(t + self.dt) @ invert(self.plan.pose(t))
 
 
 # ------------------------------------------------------------------------------------------------ the loop
@@ -175,6 +243,11 @@ class EpisodeResult:
         sim_s: per step, seconds of physics + rendering + sensor (the stand-in for the world and camera).
         task_metrics: the task's own figures at the end (``env.metrics()``).
         frames: rollout video frames (T,H,W,3 uint8) when recorded, else None.
+        agreement: per commanded step, (cosine, magnitude ratio, rotation angle rad) of the commanded object
+            motion against the demonstrator's motion from the nearest pose of the demonstrated path
+            (:func:`action_agreement`, :class:`PathReference`; a diagnostic of the policy's actions from
+            privileged simulator state, never fed back).
+        progress: fraction of the demonstrated path reached at the end (nearest path pose, monotone).
     """
 
     seed: int
@@ -191,6 +264,8 @@ class EpisodeResult:
     task_metrics: dict[str, float]
     frames: np.ndarray | None = None
     hold_reasons: dict[str, int] = field(default_factory=dict)
+    agreement: list[tuple[float, float, float]] = field(default_factory=list)
+    progress: float = 0.0
 
     def summary(self) -> dict[str, Any]:
         """JSON-ready figures of the episode (no frames)."""
@@ -200,9 +275,24 @@ class EpisodeResult:
                 "path_deviation_mean_mm": 1e3 * self.path_dev_mean_m,
                 "path_deviation_max_mm": 1e3 * self.path_dev_max_m,
                 "final_goal_error_mm": 1e3 * self.final_goal_error_m, "holds": self.holds,
+                "path_progress": self.progress,
                 "hold_reasons": dict(self.hold_reasons),
                 "compute_ms_mean": 1e3 * float(c.mean()) if c.size else float("nan"),
+                **summarise_agreement(self.agreement),
                 "task_metrics": {k: float(v) for k, v in self.task_metrics.items()}}
+
+
+@dataclass
+class _Trace:
+    """Per-step records of one rollout (see :class:`EpisodeResult`)."""
+
+    demo: PathReference
+    positions: list[np.ndarray]
+    compute_s: list[float] = field(default_factory=list)
+    sim_s: list[float] = field(default_factory=list)
+    reasons: dict[str, int] = field(default_factory=dict)
+    frames: list[np.ndarray] = field(default_factory=list)
+    agreement: list[tuple[float, float, float]] = field(default_factory=list)
 
 
 class ClosedLoop:
@@ -223,6 +313,7 @@ class ClosedLoop:
         self.control = control
         self.video = video or RolloutVideoConfig()
         self.policy_seed = int(policy_seed)
+        self.last_motion = np.eye(4)
 
     def step_limit(self, factor: float, min_steps: int) -> int:
         """Steps allowed for the current episode: ``factor`` x its demonstration's frames, at least min_steps."""
@@ -233,8 +324,10 @@ class ClosedLoop:
         """One controller step: observation -> (gripper target (4,4), the policy's output or None, status).
 
         status is ``"move"`` or the reason of a hold (``"not_visible"``, ``"no_fit"``); a hold returns
-        ``reference`` unchanged.
+        ``reference`` unchanged. The commanded camera-frame object motion is kept in ``self.last_motion``
+        (identity on a hold).
         """
+        self.last_motion = np.eye(4)
         mask_obj, mask_tgt = self.segmenter(obs)
         pobs = PolicyObservation(rgb=obs.rgb, depth=obs.depth, mask_object=mask_obj, mask_target=mask_tgt, K=obs.K)
         try:
@@ -246,6 +339,7 @@ class ClosedLoop:
         except NoActionError:
             return reference, out, "no_fit"
         T_o = scale_motion(fit.T_o, self.control.gain)
+        self.last_motion = T_o
         return gripper_target(reference, obs.T_bc, T_o), out, "move"
 
     def _reference(self, obs: SimObservation) -> np.ndarray:
@@ -258,40 +352,48 @@ class ClosedLoop:
         obs = env.reset(seed, agent="robot")
         self.segmenter.reset()
         limit = max_steps if max_steps is not None else self.step_limit(factor, min_steps)
-        reference_path = path_points(env.plan)
-        positions = [env.object_pose()[:3, 3]]
-        compute_s: list[float] = []
-        sim_s: list[float] = []
-        reasons: dict[str, int] = {}
-        frames: list[np.ndarray] = []
+        trace = _Trace(demo=PathReference(env.plan, env.fps), positions=[env.object_pose()[:3, 3]])
         first_success: int | None = 0 if env.success() else None
         steps = 0
         while first_success is None and steps < limit:
-            t0 = time.perf_counter()
-            rng = np.random.default_rng([int(seed), steps, 0xC1])
-            sample_seed = int(np.random.SeedSequence([self.policy_seed, int(seed), steps]).generate_state(1)[0])
-            target, out, status = self.act(obs, self._reference(obs), rng, sample_seed)
-            compute_s.append(time.perf_counter() - t0)
-            if status != "move":
-                reasons[status] = reasons.get(status, 0) + 1
-            if record:
-                frames.append(self.render_frame(obs, out, steps, status))
-            t1 = time.perf_counter()
-            obs = env.step_to(target)
-            sim_s.append(time.perf_counter() - t1)
+            obs = self._step(obs, seed, steps, trace, record)
             steps += 1
-            positions.append(env.object_pose()[:3, 3])
             if env.success():
                 first_success = steps
         if record:
-            frames.append(self.render_frame(obs, None, steps, "success" if first_success is not None else "end"))
-        dev = path_deviation(np.stack(positions), reference_path)
+            trace.frames.append(self.render_frame(obs, None, steps, "success" if first_success is not None else "end"))
+        ref = path_points(env.plan)
+        dev = path_deviation(np.stack(trace.positions), ref)
         return EpisodeResult(
             seed=int(seed), success=bool(env.success()), steps=steps, steps_to_success=first_success,
             step_limit=int(limit), path_dev_mean_m=float(dev.mean()), path_dev_max_m=float(dev.max()),
-            final_goal_error_m=float(np.linalg.norm(positions[-1] - reference_path[-1])),
-            holds=int(sum(reasons.values())), compute_s=compute_s, sim_s=sim_s, task_metrics=env.metrics(),
-            frames=np.stack(frames) if record else None, hold_reasons=reasons)
+            final_goal_error_m=float(np.linalg.norm(trace.positions[-1] - ref[-1])),
+            holds=int(sum(trace.reasons.values())), compute_s=trace.compute_s, sim_s=trace.sim_s,
+            task_metrics=env.metrics(), frames=np.stack(trace.frames) if record else None,
+            hold_reasons=trace.reasons, agreement=trace.agreement, progress=trace.demo.progress)
+
+    def _step(self, obs: SimObservation, seed: int, step: int, trace: "_Trace", record: bool) -> SimObservation:
+        """Act on ``obs``, command the robot, record the step in ``trace``; the next observation."""
+        env = self.env
+        t0 = time.perf_counter()
+        rng = np.random.default_rng([int(seed), step, 0xC1])
+        sample_seed = int(np.random.SeedSequence([self.policy_seed, int(seed), step]).generate_state(1)[0])
+        target, out, status = self.act(obs, self._reference(obs), rng, sample_seed)
+        trace.compute_s.append(time.perf_counter() - t0)
+        if status != "move":
+            trace.reasons[status] = trace.reasons.get(status, 0) + 1
+        else:
+            T_ref = invert(env.T_bc) @ trace.demo.demonstrated_motion(env.object_pose()) @ env.T_bc
+            trace.agreement.append(action_agreement(self.last_motion, T_ref,
+                                                    obs.poses[self.segmenter.object_name][:3, 3]))
+        if record:
+            trace.frames.append(self.render_frame(obs, out, step, status))
+        t1 = time.perf_counter()
+        obs = env.step_to(target)
+        trace.sim_s.append(time.perf_counter() - t1)
+        trace.positions.append(env.object_pose()[:3, 3])
+        trace.demo.locate(env.object_pose())
+        return obs
 
     def render_frame(self, obs: SimObservation, out: PolicyOutput | None, step: int, status: str) -> np.ndarray:
         """Camera view with the predicted motion field (colour + magnified arrows) | sensor depth, (H',W',3)."""

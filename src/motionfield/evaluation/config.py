@@ -4,7 +4,7 @@ Lengths in metres, times in seconds. Defaults are the tiny preset; ``conf/evalua
 ``conf/report/default.yaml`` mirror them field by field.
 
 A *method* names one trained policy: ``evaluate.methods.<name> = {labeler, head, variant}`` picks
-``<policy.out_dir>/<task>/<labeler>/<head>[-<variant>]`` (``motionfield.policy.config.model_dir``), the folder
+``<policy.out_dir>/<task>/<labeler>/<head>-<variant>`` (``motionfield.policy.config.model_dir``), the folder
 the ``train_policy`` DVC matrix writes. One evaluation = one (``evaluate.task``, ``evaluate.method``).
 """
 from __future__ import annotations
@@ -143,6 +143,8 @@ class EvaluateConfig:
         sim_overrides: dotted overrides of the ``sim`` group for the evaluation world only, e.g.
             ``[distractors=3]`` or ``[appearance_seed=7]`` (the generalisation conditions).
         policy_seed: seed of the diffusion sampler (step k of episode i uses a seed derived from it).
+        torch_threads: torch CPU threads while evaluating (0 = keep ``run.num_threads``). One thread is the
+            fastest for the batch-1 policy on a small shared CPU (2 threads on 2 busy cores: ~5x slower).
         control: field -> action settings.
         video: rollout mp4 settings.
     """
@@ -158,6 +160,7 @@ class EvaluateConfig:
     segmenter: str = "sim"
     sim_overrides: list[str] = field(default_factory=list)
     policy_seed: int = 0
+    torch_threads: int = 1
     control: ControlConfig = field(default_factory=ControlConfig)
     video: RolloutVideoConfig = field(default_factory=RolloutVideoConfig)
 
@@ -182,6 +185,8 @@ class EvaluateConfig:
             check("=" in ov and not ov.startswith("sim."), f"{p}.sim_overrides", ov,
                   "each override must be 'key=value' relative to the sim group (no 'sim.' prefix)")
         check(self.policy_seed >= 0, f"{p}.policy_seed", self.policy_seed, "must be >= 0")
+        check(self.torch_threads >= 0, f"{p}.torch_threads", self.torch_threads,
+              "must be >= 0 (0 = run.num_threads)")
 
 
 @dataclass

@@ -29,7 +29,7 @@ from motionfield.evaluation.estimator_config import EvalEstimatorConfig, FitConf
 from motionfield.geometry import (GeometryError, conjugate, invert, pixel_grid, ransac_kabsch, rotation_error_fro,
                                   unproject)
 from motionfield.label.estimator_labeler import EstimatorLabeler
-from motionfield.label.labelers import DirectLabeler, Labeler, MotionFieldLabel, gt_object_motion
+from motionfield.label.labelers import DirectLabeler, Labeler, MotionFieldLabel, OracleLabeler, gt_object_motion
 from motionfield.label.pipeline import frame_pairs, label_pairs
 from motionfield.label.sampling import sample_object_points
 from motionfield.label.trackers import Tracker, Tracks, build_tracker
@@ -194,6 +194,18 @@ def pair_errors(T_fit: np.ndarray | None, T_gt: np.ndarray, T_cf: np.ndarray) ->
     return float(dt @ dt), float(rotation_error_fro(A, B))
 
 
+def field_errors(lab: MotionFieldLabel, gt: MotionFieldLabel) -> dict[str, float]:
+    """Per-pixel errors of a label against the simulator's field on the pixels both define: motion EPE (mean,
+    median) and depth error (mean), in mm (NaN when no pixel is shared)."""
+    both = lab.valid & gt.valid
+    if not both.any():
+        return {"field_epe_mm": float("nan"), "field_epe_median_mm": float("nan"), "depth_err_mm": float("nan")}
+    e = np.linalg.norm(lab.field[1:, both] - gt.field[1:, both], axis=0) * 1000.0
+    dz = np.abs(lab.field[0, both] - gt.field[0, both]) * 1000.0
+    return {"field_epe_mm": float(e.mean()), "field_epe_median_mm": float(np.median(e)),
+            "depth_err_mm": float(dz.mean())}
+
+
 def noisy_video(video: Video, std_m: float, rng: np.random.Generator) -> Video:
     """The video with Gaussian noise of ``std_m`` added to every measured depth pixel (holes stay holes)."""
     if std_m <= 0:
@@ -213,6 +225,7 @@ def waving_records(labeler: Labeler, waving: list[WavingVideo], wc: WavingEvalCo
     ``keep_labels``, the labels themselves (for pictures).
     """
     records, kept = [], {}
+    oracle = OracleLabeler()
     for wv in waving:
         pairs = wv.pairs[:max_frames] if max_frames else wv.pairs
         if not pairs:
@@ -225,9 +238,11 @@ def waving_records(labeler: Labeler, waving: list[WavingVideo], wc: WavingEvalCo
             T_fit = fit_motion(lab, v.K, fc, seed)
             T_gt = gt_object_motion(v, wc.object, p.t, p.t2)
             tse, rot = pair_errors(T_fit, T_gt, frame_pose(v, wc.frame, wc.object, p.t))
-            records.append({"video": v.name, "object": wv.object_name, "t": p.t, "trans_sq_mm2": tse,
-                            "rot_fro": rot, "fit_ok": T_fit is not None,
-                            "points": int(np.count_nonzero(lab.valid))})
+            rec = {"video": v.name, "object": wv.object_name, "t": p.t, "trans_sq_mm2": tse, "rot_fro": rot,
+                   "fit_ok": T_fit is not None, "points": int(np.count_nonzero(lab.valid))}
+            if v.depth_clean is not None:
+                rec.update(field_errors(lab, oracle.label(wv.video, p.t, p.t2, p.mask, None, obj=wc.object)))
+            records.append(rec)
     return records, kept
 
 
@@ -236,17 +251,33 @@ def summarize(records: list[dict[str, Any]]) -> dict[str, Any]:
     def stats(rs: list[dict[str, Any]]) -> dict[str, float]:
         t = np.array([r["trans_sq_mm2"] for r in rs])
         r_ = np.array([r["rot_fro"] for r in rs])
-        return {"translation_mse": float(t.mean()), "translation_mse_median": float(np.median(t)),
-                "translation_rmse_mm": float(np.sqrt(t.mean())), "rotation_fro": float(r_.mean()),
-                "rotation_fro_median": float(np.median(r_)), "pairs": float(len(rs)),
-                "fit_failures": float(sum(not x["fit_ok"] for x in rs)),
-                "mean_points": float(np.mean([x["points"] for x in rs]))}
+        out = {"translation_mse": float(t.mean()), "translation_mse_median": float(np.median(t)),
+               "translation_rmse_mm": float(np.sqrt(t.mean())), "rotation_fro": float(r_.mean()),
+               "rotation_fro_median": float(np.median(r_)), "pairs": float(len(rs)),
+               "fit_failures": float(sum(not x["fit_ok"] for x in rs)),
+               "mean_points": float(np.mean([x["points"] for x in rs]))}
+        for k in ("field_epe_mm", "field_epe_median_mm", "depth_err_mm"):
+            vals = [x[k] for x in rs if k in x and np.isfinite(x[k])]
+            if vals:
+                out[k] = float(np.mean(vals)) if k != "field_epe_median_mm" else float(np.median(vals))
+        return out
 
     if not records:
         raise ValueError("waving evaluation: no frame pair was evaluated (empty videos or masks too small)")
     out: dict[str, Any] = stats(records)
     objs = sorted({r["object"] for r in records})
     out["per_object"] = {o: stats([r for r in records if r["object"] == o]) for o in objs}
+    return out
+
+
+def common_pairs(records: dict[str, list[dict[str, Any]]]) -> dict[str, Any]:
+    """Both methods on the pairs where every method's fit succeeded (failures excluded instead of counted as
+    "no motion"), with the reductions on that set."""
+    ok = [all(rs[i]["fit_ok"] for rs in records.values()) for i in range(len(records["direct"]))]
+    out: dict[str, Any] = {m: {k: v for k, v in summarize([r for r, o in zip(rs, ok) if o]).items()
+                               if k != "per_object"} for m, rs in records.items()}
+    out["translation_mse_reduction"] = reduction(out["estimator"]["translation_mse"], out["direct"]["translation_mse"])
+    out["rotation_fro_reduction"] = reduction(out["estimator"]["rotation_fro"], out["direct"]["rotation_fro"])
     return out
 
 
@@ -297,6 +328,7 @@ def run(cfg: Any, ctx: Any) -> dict[str, float]:
             kept[name] = k.get(fig_video, [])
             result["waving"][name] = summarize(records[name])
         w = result["waving"]
+        w["common"] = common_pairs(records)
         w["translation_mse_reduction"] = reduction(w["estimator"]["translation_mse"], w["direct"]["translation_mse"])
         w["translation_mse_median_reduction"] = reduction(w["estimator"]["translation_mse_median"],
                                                           w["direct"]["translation_mse_median"])
@@ -304,16 +336,18 @@ def run(cfg: Any, ctx: Any) -> dict[str, float]:
         result["robustness"] = robustness_curve(labelers, waving, ec, seed, result["waving"], ctx.progress)
     result["ablation"] = ablation(ec, ctx, seed, test, waving)
     result["wall_s"] = time.perf_counter() - t0
+    pic, frames = None, None
+    if waving and kept.get("estimator"):
+        pic, frames = plots.side_by_side(waving[min(ec.figures.video, len(waving) - 1)], kept, ec)
     out_plots = ctx.out(ec.plots_dir)
     with atomic_path(out_plots, is_dir=True) as tmp:
-        figs = plots.write_all(tmp, result, records, waving, kept, ec)
+        figs = plots.write_all(tmp, result, records, pic)
     save_json(ctx.out(ec.metrics_file), result)
     for name, fig in figs.items():
         ctx.log_figure(fig, f"eval_estimator/{name}.png")
-    if waving and kept.get("estimator"):
-        pic, frames = plots.side_by_side(waving[min(ec.figures.video, len(waving) - 1)], kept, ec)
+    if pic is not None:
         ctx.log_image(pic, "eval_estimator/side_by_side.png")
-        ctx.log_video(frames, "eval_estimator/direct_vs_estimator.mp4", fps=10.0)
+        ctx.log_video(frames, "eval_estimator/direct_vs_estimator.mp4", fps=waving[0].video.fps)
     ctx.log_artifact(ctx.out(ec.metrics_file), "eval_estimator")
     ctx.log_artifact(out_plots, "eval_estimator/plots")
     return _flat({k: v for k, v in result.items() if k in ("synthetic", "waving", "ablation", "wall_s")})

@@ -83,9 +83,10 @@ def ablation_figure(ablation: dict[str, Any]):
     return fig
 
 
-def write_all(folder: Path, result: dict[str, Any], records: dict[str, list[dict]], waving, kept,
-              ec) -> dict[str, Any]:
-    """Write the CSV tables and PNG figures into ``folder``; return the figures by name (for MLflow)."""
+def write_all(folder: Path, result: dict[str, Any], records: dict[str, list[dict]],
+              picture: np.ndarray | None = None) -> dict[str, Any]:
+    """Write the CSV tables and PNG figures (and the side-by-side ``picture``) into ``folder``; return the
+    figures by name (for MLflow)."""
     folder = Path(folder)
     figs: dict[str, Any] = {}
     w = result.get("waving")
@@ -116,9 +117,8 @@ def write_all(folder: Path, result: dict[str, Any], records: dict[str, list[dict
         figs["ablation"] = ablation_figure(a)
     for name, fig in figs.items():
         fig.savefig(folder / f"{name}.png", dpi=120)
-    if waving and kept.get("estimator"):
-        pic, _ = side_by_side(waving[min(ec.figures.video, len(waving) - 1)], kept, ec)
-        plt.imsave(folder / "side_by_side.png", pic)
+    if picture is not None:
+        plt.imsave(folder / "side_by_side.png", picture)
     return figs
 
 

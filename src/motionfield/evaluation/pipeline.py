@@ -1,16 +1,20 @@
 """Stage ``evaluate``: closed-loop rollouts of one method's policy on one task -> ``<out_dir>/<task>/<method>.json``.
 
 The method (``evaluate.methods.<method>``) names a policy source (:data:`POLICY_SOURCES`): a trained checkpoint
-``<policy.out_dir>/<task>/<labeler>/<head>[-<variant>]`` or the simulator's ground-truth field. Episodes use
-held-out seeds (``sim.record.episode_seed`` of purpose ``eval``: randomised start / goal layouts no demonstration
-used, checked; the same seeds for every method, so methods are compared on the same episodes). The first ``evaluate.video.episodes``
-rollouts go to MLflow as mp4 (camera view with the predicted motion overlaid).
+``<policy.out_dir>/<task>/<labeler>/<head>-<variant>`` or the simulator's ground-truth field. Episodes use
+held-out seeds (``sim.record.episode_seed`` of purpose ``eval``: randomised start / goal layouts no
+demonstration used, checked; the same seeds for every method, so methods are compared on the same episodes).
+The first ``evaluate.video.episodes`` rollouts go to MLflow as mp4 (camera view with the predicted motion
+overlaid).
 
 Metrics file (JSON): ``success_rate`` with its 95% Wilson interval ``success_ci95``, ``successes``,
 ``episodes``, ``seeds``, ``path_deviation_mm`` (mean distance of the object to the demonstrated path, all episodes),
 ``steps_to_success`` (mean over successful episodes, null if none), ``control_rate_hz`` (1 / mean controller
 compute per step: segmentation + policy + fit + target), ``loop_rate_hz`` (including simulation and rendering),
-``hold_fraction`` and the per-episode records.
+``hold_fraction``, the action diagnostics ``action_cosine`` / ``action_gain`` / ``action_rot_err_deg`` (the
+commanded object motion against the demonstrator's motion from the nearest pose of the demonstrated path:
+direction cosine of the object centre's displacement, median magnitude ratio, rotation error),
+``path_progress`` (fraction of the demonstrated path reached) and the per-episode records.
 """
 from __future__ import annotations
 
@@ -23,7 +27,8 @@ from omegaconf import OmegaConf
 from omegaconf.errors import OmegaConfBaseException
 
 from motionfield.config import ConfigError
-from motionfield.evaluation.closed_loop import ClosedLoop, EpisodeResult, FieldPolicy, build_segmenter
+from motionfield.evaluation.closed_loop import (ClosedLoop, EpisodeResult, FieldPolicy, build_segmenter,
+                                                summarise_agreement)
 from motionfield.evaluation.config import EvaluateConfig, MethodConfig
 from motionfield.evaluation.reference import GroundTruthFieldPolicy
 from motionfield.evaluation.stats import EVAL_FORMAT_VERSION, wilson_interval
@@ -126,18 +131,20 @@ def summarise(results: list[EpisodeResult], task: str, method: str, method_cfg: 
         "path_deviation_mm": mean(1e3 * r.path_dev_mean_m for r in results),
         "path_deviation_max_mm": mean(1e3 * r.path_dev_max_m for r in results),
         "final_goal_error_mm": mean(1e3 * r.final_goal_error_m for r in results),
+        "path_progress": mean(r.progress for r in results),
         "steps_to_success": mean(steps_ok),
         "time_to_success_s": mean(s / fps for s in steps_ok),
         "control_rate_hz": float(1.0 / compute.mean()) if compute.size else None,
         "loop_rate_hz": float(1.0 / loop.mean()) if loop.size else None,
         "hold_fraction": (sum(r.holds for r in results) / steps_total) if steps_total else 0.0,
+        **summarise_agreement([a for r in results for a in r.agreement]),
         "per_episode": [r.summary() for r in results],
     }
 
 
 def _mlflow_metrics(s: dict[str, Any]) -> dict[str, float]:
-    keys = ("success_rate", "path_deviation_mm", "final_goal_error_mm", "steps_to_success", "control_rate_hz",
-            "loop_rate_hz", "hold_fraction")
+    keys = ("success_rate", "path_deviation_mm", "final_goal_error_mm", "path_progress", "steps_to_success",
+            "control_rate_hz", "loop_rate_hz", "hold_fraction", "action_cosine", "action_gain", "action_rot_err_deg")
     out = {k: float(s[k]) for k in keys if s.get(k) is not None}
     out["success_ci95_low"], out["success_ci95_high"] = map(float, s["success_ci95"])
     return out
@@ -147,6 +154,10 @@ def run(cfg: Any, ctx: Any) -> dict[str, float]:
     from motionfield.sim.env import make_task
 
     ev: EvaluateConfig = cfg.evaluate
+    if ev.torch_threads > 0:
+        import torch
+
+        torch.set_num_threads(ev.torch_threads)
     method = ev.methods[ev.method]
     seeds = episode_seeds(cfg)
     check_held_out(cfg, seeds)

@@ -165,9 +165,10 @@ def detail_table(ev: Evaluations, methods: list[str]) -> list[str]:
                 continue
             rows.append([t, ev.labels.get(m, m), _pct(r["success_rate"]), _num(r.get("path_deviation_mm")),
                          _num(r.get("final_goal_error_mm")), _num(r.get("steps_to_success")),
-                         _num(r.get("control_rate_hz")), _num(r.get("loop_rate_hz")), _pct(r.get("hold_fraction"))])
+                         _num(r.get("control_rate_hz")), _num(r.get("loop_rate_hz")), _pct(r.get("hold_fraction")),
+                         _num(r.get("action_cosine"), "{:.2f}"), _num(r.get("action_gain"), "{:.2f}")])
     return _table(["task", "method", "success", "path dev. (mm)", "final goal err. (mm)", "steps to success",
-                   "control rate (Hz)", "loop rate (Hz)", "holds"], rows)
+                   "control rate (Hz)", "loop rate (Hz)", "holds", "action cos", "action gain"], rows)
 
 
 def estimator_section(est: dict[str, Any] | None, path: str) -> list[str]:
@@ -313,7 +314,9 @@ def render_markdown(ev: Evaluations, rc: ReportConfig, est: dict[str, Any] | Non
     lines += detail_table(ev, ev.methods) if ev.tasks else ["_No evaluations found._"]
     lines += ["", "Path deviation: mean distance of the object to the demonstrated path of the episode's layout. "
               "Control rate: 1 / controller compute per step (segmentation + policy + RANSAC/Kabsch + target); "
-              "loop rate includes simulation and rendering.", "",
+              "loop rate includes simulation and rendering. Action cos / gain: the commanded object motion against the "
+              "ground-truth motion towards the demonstrated path (direction cosine of the object centre's "
+              "displacement, median magnitude ratio; 1 / 1 = perfect): a diagnostic of the policy's actions.", "",
               "## Estimator evaluation (paper Figure 6 left)", ""]
     lines += estimator_section(est, rc.estimator_metrics)
     if "estimator" in plots:

@@ -854,6 +854,7 @@ evaluate:
   torch_threads: 1
   control:
     gain: 1.0
+    smoothing: 0.0
     reference: measured
     max_points: 1500
     min_points: 12

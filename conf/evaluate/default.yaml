@@ -22,6 +22,7 @@ policy_seed: 0
 torch_threads: 1            # 0 = run.num_threads; batch-1 inference is fastest on one thread on a small CPU
 control:
   gain: 1.0                 # commanded motion per step = T_o ** gain
+  smoothing: 0.0            # EMA of the commanded twist over steps (0 = off)
   reference: measured       # measured | commanded: what T_a is applied to
   max_points: 1500
   min_points: 12

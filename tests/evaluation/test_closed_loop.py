@@ -180,3 +180,14 @@ def test_path_reference_locates_progress_and_the_demonstrated_motion():
     M = ref.demonstrated_motion(plan.pose(1.0))
     np.testing.assert_allclose(M @ plan.pose(1.0), plan.pose(1.1), atol=1e-9)
     assert ref.locate(T0) >= 1.0 - ref.backtrack - 1e-9  # progress does not jump back to the start
+
+
+def test_smoothing_keeps_a_constant_motion_and_damps_alternating_noise():
+    loop = ClosedLoop(env=None, policy=None, segmenter=SimMaskSegmenter(), control=ControlConfig(smoothing=0.6))
+    T = make_T(so3_exp([0.0, 0.02, 0.0]), [0.003, 0.0, 0.001])
+    for _ in range(3):
+        np.testing.assert_allclose(loop._smooth(T), T, atol=1e-12)
+    loop._twist = None
+    a, b = make_T(np.eye(3), [0.004, 0, 0]), make_T(np.eye(3), [-0.004, 0, 0])
+    out = [loop._smooth(x)[0, 3] for x in (a, b) * 5]
+    assert abs(out[-1]) < 0.3 * 0.004

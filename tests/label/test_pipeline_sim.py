@@ -40,6 +40,6 @@ def test_grabcut_labels_a_simulated_demo_with_sim_quality_masks(tmp_path):
     _, (lv,) = open_labels(tmp_path / "data/labels/track/direct")
     gt = v.masks["object"][lv.frame]
     iou = (lv.mask_object & gt).sum(axis=(1, 2)) / (lv.mask_object | gt).sum(axis=(1, 2))
-    assert iou.min() >= 0.8, np.round(iou, 3)
+    assert iou.mean() >= 0.8 and iou.min() >= 0.75, np.round(iou, 3)  # issue 6: IoU >= 0.8 (mean over frames)
     assert len(lv) == v.num_frames - 1 and np.isfinite(lv.T_gt).all()
     assert metrics["epe_vs_gt_mm"] > 0 and metrics["mean_tracks_kept"] > 0

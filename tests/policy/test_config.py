@@ -64,18 +64,20 @@ def test_full_variant_is_identity():
 
 
 def test_dvc_matrix_matches_the_config():
-    """dvc.yaml's train_policy outs are model_dir() of their matrix items; ablation variants are defined."""
+    """dvc.yaml's train_policy outs are model_dir() of their matrix items; every planned policy is valid."""
     import yaml
 
-    from motionfield.config import REPO_ROOT
+    from motionfield.config import REPO_ROOT, load
 
-    stages = yaml.safe_load((REPO_ROOT / "dvc.yaml").read_text())["stages"]
-    main, abl = stages["train_policy"], stages["train_policy_ablation"]
-    assert sorted(main["matrix"]["head"]) == sorted(HEAD_NAMES)
-    assert main["outs"] == [model_dir("models/policy", "${item.task}", "${item.labeler}", "${item.head}")]
-    assert set(abl["matrix"]["variant"]) <= set(PolicyConfig().variants)
-    assert abl["outs"] == [model_dir("models/policy", "${item.task}", "estimator", "diffusion", "${item.variant}")]
-    assert "policy.variant=${item.variant}" in abl["cmd"]
-    for st in (main, abl):
-        assert "policy" in st["params"]
-        assert any(d.startswith("data/labels/${item.task}/") for d in st["deps"])
+    st = yaml.safe_load((REPO_ROOT / "dvc.yaml").read_text())["stages"]["train_policy"]
+    assert st["matrix"] == {"task": "${pipeline.tasks}", "policy": "${pipeline.policies}"}
+    assert st["outs"] == [model_dir("models/policy", "${item.task}", "${item.policy.labeler}",
+                                    "${item.policy.head}", "${item.policy.variant}")]
+    assert "policy.variant=${item.policy.variant}" in st["cmd"]
+    assert "policy" in st["params"]
+    assert "data/labels/${item.task}/${item.policy.labeler}" in st["deps"]
+    for preset in ("smoke", "tiny", "paper"):
+        cfg = load(preset=preset)
+        for spec in cfg.pipeline.policies:
+            assert spec.head in HEAD_NAMES
+            assert spec.variant == "full" or spec.variant in cfg.policy.variants

@@ -41,7 +41,7 @@ def _obs(lv, t=0):
 @pytest.mark.parametrize("head", ["gaussian", "diffusion"])
 def test_stage_writes_a_self_describing_policy(trained, head):
     root, metrics = trained
-    out = root / "models" / "policy" / TASK / LABELER / head
+    out = root / "models" / "policy" / TASK / LABELER / f"{head}-full"
     assert sorted(p.name for p in out.iterdir()) == ["metrics.json", "policy.pt"]
     m = json.loads((out / "metrics.json").read_text())
     assert m == pytest.approx(metrics[head])
@@ -55,7 +55,7 @@ def test_stage_writes_a_self_describing_policy(trained, head):
 @pytest.mark.parametrize("head", ["gaussian", "diffusion"])
 def test_predict_at_the_observation_resolution(trained, head):
     root, _ = trained
-    policy = Policy.load(root / "models" / "policy" / TASK / LABELER / head)
+    policy = Policy.load(root / "models" / "policy" / TASK / LABELER / f"{head}-full")
     lv = fake.make_video("test", 99, frames=2)
     obs = _obs(lv)
     out = policy.predict(obs, seed=3)

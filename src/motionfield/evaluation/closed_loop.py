@@ -314,6 +314,7 @@ class ClosedLoop:
         self.video = video or RolloutVideoConfig()
         self.policy_seed = int(policy_seed)
         self.last_motion = np.eye(4)
+        self._twist: np.ndarray | None = None
 
     def step_limit(self, factor: float, min_steps: int) -> int:
         """Steps allowed for the current episode: ``factor`` x its demonstration's frames, at least min_steps."""
@@ -338,9 +339,18 @@ class ClosedLoop:
             fit = fit_object_motion(out.field, out.mask, obs.K, self.control, rng)
         except NoActionError:
             return reference, out, "no_fit"
-        T_o = scale_motion(fit.T_o, self.control.gain)
+        T_o = self._smooth(scale_motion(fit.T_o, self.control.gain))
         self.last_motion = T_o
         return gripper_target(reference, obs.T_bc, T_o), out, "move"
+
+    def _smooth(self, T_o: np.ndarray) -> np.ndarray:
+        """Exponential smoothing of the commanded twist (``control.smoothing``; identity when 0)."""
+        s = self.control.smoothing
+        if s == 0.0:
+            return T_o
+        xi = twist_log(T_o)
+        self._twist = xi if self._twist is None else (1.0 - s) * xi + s * self._twist
+        return twist_exp(self._twist)
 
     def _reference(self, obs: SimObservation) -> np.ndarray:
         return obs.T_bg if self.control.reference == "measured" else self.env.holder_target()
@@ -351,6 +361,7 @@ class ClosedLoop:
         env = self.env
         obs = env.reset(seed, agent="robot")
         self.segmenter.reset()
+        self._twist = None
         limit = max_steps if max_steps is not None else self.step_limit(factor, min_steps)
         trace = _Trace(demo=PathReference(env.plan, env.fps), positions=[env.object_pose()[:3, 3]])
         first_success: int | None = 0 if env.success() else None

@@ -68,6 +68,9 @@ class ControlConfig:
         gain: the commanded object motion per control step is ``T_o ** gain`` (SE(3) power via the twist);
             1 = reach the predicted pose in one step. The labels span ``label.stride`` frames, so
             ``1 / stride`` replays the human's speed.
+        smoothing: exponential smoothing of the commanded motion over steps (0 = off): the commanded twist is
+            ``(1 - smoothing) * new + smoothing * previous`` (camera frame), which averages out step-to-step
+            noise of sampled fields (a random rotation error per step otherwise accumulates as tilt).
         reference: the motion is applied to the ``measured`` gripper pose (read back each step) or to the last
             ``commanded`` target (an integrating reference: keeps pushing where contact holds the gripper back).
         max_points: at most this many object pixels (seeded subsample) go into the fit.
@@ -78,6 +81,7 @@ class ControlConfig:
     """
 
     gain: float = 1.0
+    smoothing: float = 0.0
     reference: str = "measured"
     max_points: int = 1500
     min_points: int = 12
@@ -88,6 +92,7 @@ class ControlConfig:
     def __post_init__(self) -> None:
         p = "evaluate.control"
         check(0.0 < self.gain <= 5.0, f"{p}.gain", self.gain, "must be in (0, 5]")
+        check(0.0 <= self.smoothing < 1.0, f"{p}.smoothing", self.smoothing, "must be in [0, 1)")
         check(self.reference in REFERENCES, f"{p}.reference", self.reference, f"must be one of {list(REFERENCES)}")
         check(self.min_points >= 3, f"{p}.min_points", self.min_points, "must be >= 3 (a rigid fit needs 3 points)")
         check(self.max_points >= self.min_points, f"{p}.max_points", self.max_points,

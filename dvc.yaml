@@ -61,7 +61,8 @@ stages:
       - estimator
     outs:
       - models/estimator
-  train_estimator_ablation:   # intrinsics-map ablation (paper Fig. 6 middle): one model per variant, same budget
+  train_estimator_ablation:   # intrinsics-map ablation (paper Fig. 6 middle): one model per variant, same budget;
+    # the paper's parameterisation (pixel flow, no motion base), so K reaches the network only via the map
     matrix:
       imap: ${pipeline.imaps}
     cmd: >-
@@ -70,6 +71,7 @@ stages:
       estimator.out_dir=models/estimator_ablation/${item.imap}
       estimator.resume_dir=models/estimator_ablation_resume/${item.imap}
       estimator.train.epochs=${eval_estimator.ablation.epochs}
+      estimator.norm.flow_scaling=pixels estimator.norm.motion_base=none
     deps:
       - stages/train_estimator.py
       - src/motionfield/estimator

@@ -352,6 +352,7 @@ estimator:
     flow_px_unit: 0.25
     input_clip: 50.0
     default_depth_m: 0.5
+    motion_base: affine
   loss:
     alpha: 3.0
     huber_delta: 1.0
@@ -382,8 +383,8 @@ estimator:
     max_abs_dz: 0.1
     depth_white:
       enabled: true
-      prob: 1.0
-      sigma_m: 0.0002
+      prob: 0.4
+      sigma_m: 0.02
       log_scale:
       - 0.01
       - 1.0
@@ -405,30 +406,30 @@ estimator:
       - 4.0
     depth_mask_iter:
       enabled: true
-      prob: 0.5
+      prob: 0.3
       iters:
       - 0
-      - 15
+      - 6
       area:
       - 0.03
       - 0.15
-      p_zero: 0.4
+      p_zero: 0.7
       shift_m:
-      - 0.03
-      - 0.5
+      - 0.01
+      - 0.3
       p_positive: 0.7
       p_persistent: 0.5
     flow_xy_white:
       enabled: true
       prob: 1.0
-      sigma_px: 1.0
+      sigma_px: 2.5
       log_scale:
-      - 0.05
+      - 0.2
       - 1.0
     flow_z_white:
       enabled: true
-      prob: 1.0
-      sigma_m: 0.0002
+      prob: 0.4
+      sigma_m: 0.02
       log_scale:
       - 0.01
       - 1.0
@@ -444,10 +445,10 @@ estimator:
       - 40.0
     flow_z_mask_iter:
       enabled: true
-      prob: 0.5
+      prob: 0.3
       iters:
       - 0
-      - 15
+      - 4
       area:
       - 0.05
       - 0.1
@@ -509,7 +510,7 @@ estimator:
     flow_xy_correlated:
       enabled: true
       prob: 0.5
-      sigma_px: 0.5
+      sigma_px: 1.0
       log_scale:
       - 0.05
       - 1.0
@@ -518,10 +519,10 @@ estimator:
       - 64.0
     track_outliers:
       enabled: true
-      prob: 0.5
+      prob: 0.7
       frac:
-      - 0.002
-      - 0.05
+      - 0.01
+      - 0.1
       offset_px:
       - 2.0
       - 30.0

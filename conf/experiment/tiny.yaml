@@ -16,6 +16,29 @@ estimator:                # = conf/estimator/default.yaml (DESIGN sec. 11: ~2M p
   train:
     epochs: 4
     batch_size: 16
+  augment:                # + noise matched to the sim sensor + LK/DIS tracker (eval_estimator finding: Table-3
+    depth_mask_iter:      # flow-z mask iterations leave dz uncorrelated with dZ (corr 0.18) and the model
+      prob: 0.3           # never learns dZ); white depth / dz noise up to 2 cm for the robustness curve
+      iters: [0, 6]
+      p_zero: 0.7
+      shift_m: [0.01, 0.3]
+    flow_z_mask_iter:
+      prob: 0.3
+      iters: [0, 4]
+    flow_xy_white:        # sim tracker: median ~1.2, p90 ~5 native px
+      sigma_px: 2.5
+      log_scale: [0.2, 1.0]
+    flow_xy_correlated:
+      sigma_px: 1.0
+    track_outliers:
+      prob: 0.7
+      frac: [0.01, 0.1]
+    depth_white:
+      prob: 0.4
+      sigma_m: 0.02
+    flow_z_white:
+      prob: 0.4
+      sigma_m: 0.02
 label:                    # = conf/label/default.yaml: every frame pair, sim masks, LK tracks
   stride: 1
 eval_estimator:           # = conf/eval_estimator/default.yaml: the whole test split and waving set

@@ -13,6 +13,8 @@ from motionfield.config import check, register_group
 INTRINSICS_VARIANTS: tuple[str, ...] = ("full", "coords", "inv_focal", "none")
 #: Pixel-flow input scalings (implemented in ``model.FLOW_SCALINGS``).
 FLOW_SCALING_NAMES: tuple[str, ...] = ("focal", "pixels")
+#: ``motionfield.estimator.motion_base.MOTION_BASES`` names (a test keeps them equal).
+MOTION_BASE_NAMES: tuple[str, ...] = ("none", "median", "affine")
 
 
 def _pair(key: str, value: list, lo: float | None = 0.0, hi: float | None = None, strict_lo: bool = False) -> None:
@@ -332,6 +334,9 @@ class NormConfig:
         flow_px_unit: pixels per unit of the ``pixels`` scaling (pixels of the model's input).
         input_clip: scaled flow inputs are clipped to +-input_clip.
         default_depth_m: Z_ref of a sample whose input depth is all holes.
+        motion_base: the motion head predicts a residual on this estimate from the input tracks
+            (``motionfield.estimator.motion_base``): ``none`` (the paper: the whole field), ``median`` (robust
+            mean of the lifted tracks) or ``affine`` (robust first-order fit of the lifted tracks).
     """
 
     depth_unit: float = 0.01
@@ -340,12 +345,15 @@ class NormConfig:
     flow_px_unit: float = 0.25
     input_clip: float = 50.0
     default_depth_m: float = 0.5
+    motion_base: str = "affine"
 
     def __post_init__(self) -> None:
         for k in ("depth_unit", "motion_unit", "flow_px_unit", "input_clip", "default_depth_m"):
             check(getattr(self, k) > 0, f"estimator.norm.{k}", getattr(self, k), "must be > 0")
         check(self.flow_scaling in FLOW_SCALING_NAMES, "estimator.norm.flow_scaling", self.flow_scaling,
               f"must be one of {list(FLOW_SCALING_NAMES)}")
+        check(self.motion_base in MOTION_BASE_NAMES, "estimator.norm.motion_base", self.motion_base,
+              f"must be one of {list(MOTION_BASE_NAMES)}")
 
 
 @dataclass

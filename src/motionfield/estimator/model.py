@@ -27,6 +27,7 @@ from torch.nn import functional as F
 
 from motionfield.config import ConfigError
 from motionfield.estimator.config import EstimatorConfig, NormConfig
+from motionfield.estimator.motion_base import MOTION_BASES
 from motionfield.estimator.unet import UNet
 from motionfield.geometry import INTRINSICS_MAP_CHANNELS, intrinsics_map
 
@@ -64,12 +65,14 @@ class Encoded:
         z_ref: ``B`` median input depth (m).
         base: ``B,1,Hp,Wp`` depth residual base (input depth / Z_ref where present, else 1).
         hw: the unpadded (H, W).
+        motion_base: ``B,3,Hp,Wp`` motion residual base in motion units (``norm.motion_base``; 0 for ``none``).
     """
 
     x: torch.Tensor
     z_ref: torch.Tensor
     base: torch.Tensor
     hw: tuple[int, int]
+    motion_base: torch.Tensor | None = None
 
 
 def intrinsics_channels(K: np.ndarray, H: int, W: int, variant: str, f_ref: float) -> np.ndarray:
@@ -165,7 +168,9 @@ class MotionFieldEstimator(nn.Module):
                 raise ValueError(f"intrinsics map {tuple(imap.shape[-2:])} must be of the padded size {(hp, wp)}")
             x = torch.cat([x, imap.to(x.dtype)], dim=1)
         base = _pad_to(torch.where(dvalid, d_n, torch.ones_like(d_n))[:, None], hp, wp)
-        return Encoded(x=x, z_ref=z_ref, base=base, hw=(H, W))
+        with torch.no_grad():
+            mb = MOTION_BASES[n.motion_base](depth, fl, tvalid, K, z_ref, n.motion_unit)
+        return Encoded(x=x, z_ref=z_ref, base=base, hw=(H, W), motion_base=_pad_to(mb, hp, wp))
 
     def forward(self, x: torch.Tensor) -> dict[str, torch.Tensor]:
         """Raw normalised head outputs {"depth": B,1,Hp,Wp, "motion": B,3,Hp,Wp}."""
@@ -177,7 +182,7 @@ class MotionFieldEstimator(nn.Module):
         H, W = enc.hw
         zr = enc.z_ref[:, None, None, None]
         depth = zr * (enc.base + n.depth_unit * raw["depth"].float())
-        motion = zr * n.motion_unit * raw["motion"].float()
+        motion = zr * n.motion_unit * (raw["motion"].float() + self._motion_base(enc, raw["motion"]))
         return depth[:, 0, :H, :W], motion[:, :, :H, :W]
 
     def targets(self, gt_depth: torch.Tensor, gt_motion: torch.Tensor, enc: Encoded) -> dict[str, torch.Tensor]:
@@ -187,7 +192,11 @@ class MotionFieldEstimator(nn.Module):
         zr = enc.z_ref[:, None, None, None]
         d = (_pad_to(gt_depth[:, None], hp, wp) / zr - enc.base) / n.depth_unit
         mo = _pad_to(gt_motion, hp, wp) / (zr * n.motion_unit)
-        return {"depth": d, "motion": mo}
+        return {"depth": d, "motion": mo - self._motion_base(enc, mo)}
+
+    @staticmethod
+    def _motion_base(enc: Encoded, like: torch.Tensor) -> torch.Tensor:
+        return torch.zeros_like(like) if enc.motion_base is None else enc.motion_base.to(like.dtype)
 
     # --------------------------------------------------------------------------------------------- predict
     @torch.no_grad()

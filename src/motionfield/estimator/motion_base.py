@@ -1,0 +1,105 @@
+"""Residual bases of the motion head (``estimator.norm.motion_base``): a classical estimate computed from the
+input tracks, which the network then corrects (the motion analogue of the depth head's residual on the input
+depth, DESIGN sec. 11).
+
+All bases work on the scaled inputs of ``MotionFieldEstimator.encode`` and return ``B,3,H,W`` in motion units
+(metres / (Z_ref * motion_unit)):
+
+- ``none``: 0 (the paper's parameterisation: the head predicts the whole field);
+- ``median``: the per-object median of the lifted tracks (a constant translation; robust to outlier tracks);
+- ``affine``: a robust (IRLS, Cauchy weights) first-order fit ``F ~ A (X - Xbar) + b`` of the lifted tracks
+  against their 3D start points, evaluated at every pixel (input depth, Z_ref in holes). Rigid motions are a
+  special case; a ridge on ``A`` falls back to the robust mean when the points do not constrain it.
+
+"Lifted" = General Flow's lifting of a track: ``unproject(u + du, v + dv, Z + dz) - unproject(u, v, Z)``.
+"""
+from __future__ import annotations
+
+from typing import Callable
+
+import torch
+
+MotionBase = Callable[..., torch.Tensor]
+
+
+def _grid(H: int, W: int, like: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    v, u = torch.meshgrid(torch.arange(H, device=like.device, dtype=like.dtype),
+                          torch.arange(W, device=like.device, dtype=like.dtype), indexing="ij")
+    return u, v
+
+
+def lifted_tracks(depth: torch.Tensor, flow: torch.Tensor, K: torch.Tensor, z_ref: torch.Tensor
+                  ) -> tuple[torch.Tensor, torch.Tensor]:
+    """Start points and lifted motions of every pixel's track, float64, in units of Z_ref.
+
+    Args:
+        depth: ``B,H,W`` m. flow: ``B,3,H,W`` (du px, dv px, dz m). K: ``B,3,3``. z_ref: ``B`` m.
+    Returns:
+        X0 ``B,3,H,W`` (start point / Z_ref), D ``B,3,H,W`` (lifted motion / Z_ref); meaningful where a track is
+        valid.
+    """
+    B, H, W = depth.shape
+    dt = torch.float64
+    u, v = _grid(H, W, depth.to(dt))
+    fx, fy, cx, cy = (K[:, i, j].to(dt)[:, None, None] for i, j in ((0, 0), (1, 1), (0, 2), (1, 2)))
+    zr = z_ref.to(dt)[:, None, None]
+    z0 = depth.to(dt) / zr
+    z1 = (depth.to(dt) + flow[:, 2].to(dt)) / zr
+    X0 = torch.stack([(u - cx) / fx * z0, (v - cy) / fy * z0, z0], 1)
+    X1 = torch.stack([(u + flow[:, 0].to(dt) - cx) / fx * z1, (v + flow[:, 1].to(dt) - cy) / fy * z1, z1], 1)
+    return X0, X1 - X0
+
+
+def base_none(depth, flow, valid, K, z_ref, motion_unit) -> torch.Tensor:
+    return torch.zeros_like(flow)
+
+
+def base_median(depth, flow, valid, K, z_ref, motion_unit) -> torch.Tensor:
+    """Per-object, per-component median of the lifted tracks (0 without tracks), broadcast over the image."""
+    B = depth.shape[0]
+    _, D = lifted_tracks(depth, flow, K, z_ref)
+    D = torch.where(valid[:, None], D / motion_unit, torch.full_like(D, float("nan"))).reshape(B, 3, -1)
+    med = torch.nan_to_num(torch.nanmedian(D, dim=2).values, nan=0.0)
+    return med[:, :, None, None].expand(-1, -1, *depth.shape[1:]).to(flow.dtype)
+
+
+def base_affine(depth, flow, valid, K, z_ref, motion_unit, iters: int = 6, ridge: float = 1e-4,
+                cauchy_c: float = 2.4, min_scale: float = 0.05) -> torch.Tensor:
+    """Robust affine fit of the lifted tracks (see the module docstring), evaluated on every pixel.
+
+    ``ridge`` (relative to the number of tracks) regularises ``A`` only; ``min_scale`` (motion units) floors the
+    robust residual scale so that near-perfect tracks do not get vanishing weights.
+    """
+    B, H, W = depth.shape
+    dt = torch.float64
+    X0, D = lifted_tracks(depth, flow, K, z_ref)
+    w0 = valid.to(dt).reshape(B, -1)
+    Xf = X0.reshape(B, 3, -1).transpose(1, 2)
+    Ff = (D / motion_unit).reshape(B, 3, -1).transpose(1, 2)
+    n = w0.sum(1).clamp(min=1.0)
+    xbar = (w0[..., None] * Xf).sum(1) / n[:, None]
+    on = w0[..., None] > 0
+    Dm = torch.where(on, torch.cat([Xf - xbar[:, None], torch.ones_like(Xf[..., :1])], 2), 0.0)
+    Ff = torch.where(on, Ff, 0.0)
+    eye = torch.eye(4, dtype=dt, device=depth.device)
+    reg = ridge * n[:, None, None] * torch.diag(torch.tensor([1.0, 1.0, 1.0, 0.0], dtype=dt, device=depth.device))
+    w = w0
+    for _ in range(iters):
+        A = torch.einsum("bn,bni,bnj->bij", w, Dm, Dm) + reg + 1e-9 * eye
+        Mt = torch.linalg.solve(A, torch.einsum("bn,bni,bnj->bij", w, Dm, Ff))          # B,4,3
+        r = torch.linalg.norm(Ff - Dm @ Mt, dim=2)
+        scale = 1.4826 * torch.nanmedian(torch.where(w0 > 0, r, torch.full_like(r, float("nan"))), dim=1).values
+        scale = torch.nan_to_num(scale, nan=1.0).clamp(min=min_scale)
+        w = w0 / (1.0 + (r / (cauchy_c * scale[:, None])) ** 2)
+    Mt = torch.where((w0.sum(1) < 3)[:, None, None], torch.zeros_like(Mt), Mt)
+    zr = z_ref.to(dt)[:, None, None]
+    zf = torch.where(depth > 0, depth.to(dt) / zr, torch.ones_like(X0[:, 2]))
+    u, v = _grid(H, W, zf)
+    fx, fy, cx, cy = (K[:, i, j].to(dt)[:, None, None] for i, j in ((0, 0), (1, 1), (0, 2), (1, 2)))
+    Xa = torch.stack([(u - cx) / fx * zf, (v - cy) / fy * zf, zf], 1).reshape(B, 3, -1).transpose(1, 2)
+    out = torch.cat([Xa - xbar[:, None], torch.ones_like(Xa[..., :1])], 2) @ Mt
+    return out.transpose(1, 2).reshape(B, 3, H, W).to(flow.dtype)
+
+
+#: ``estimator.norm.motion_base`` name -> base function (depth, flow, valid, K, z_ref, motion_unit) -> B,3,H,W.
+MOTION_BASES: dict[str, MotionBase] = {"none": base_none, "median": base_median, "affine": base_affine}

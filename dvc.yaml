@@ -61,19 +61,11 @@ stages:
       - estimator
     outs:
       - models/estimator
-  train_estimator_ablation:   # intrinsics-map ablation (paper Fig. 6 middle): one model per variant, same budget;
-    # the paper's parameterisation (pixel flow, no motion base), so K reaches the network only via the map
-    matrix:
-      imap: ${pipeline.imaps}
-    cmd: >-
-      python -m stages.train_estimator --config-dir . --config-name params
-      estimator.intrinsics_map=${item.imap}
-      estimator.out_dir=models/estimator_ablation/${item.imap}
-      estimator.resume_dir=models/estimator_ablation_resume/${item.imap}
-      estimator.train.epochs=${eval_estimator.ablation.epochs}
-      estimator.norm.flow_scaling=pixels estimator.norm.motion_base=none
+  train_estimator_ablation:   # intrinsics-map ablation (paper Fig. 6 middle): one model per pipeline.imaps entry
+    # (none in the tiny preset; see conf/experiment/ablations.yaml), same budget, the paper's parameterisation
+    cmd: python -m stages.train_estimator_ablation --config-dir . --config-name params
     deps:
-      - stages/train_estimator.py
+      - stages/train_estimator_ablation.py
       - src/motionfield/estimator
       - src/motionfield/geometry
       - src/motionfield/simgen/shards.py
@@ -82,9 +74,9 @@ stages:
     params:
       - run.seed
       - estimator
-      - eval_estimator.ablation.epochs
+      - eval_estimator.ablation
     outs:
-      - models/estimator_ablation/${item.imap}
+      - models/estimator_ablation
   eval_estimator:
     cmd: python -m stages.eval_estimator --config-dir . --config-name params
     deps:
@@ -102,7 +94,7 @@ stages:
       - data/simgen
       - data/waving
       - models/estimator
-      - models/estimator_ablation   # one model per pipeline.imaps entry
+      - models/estimator_ablation   # one model per pipeline.imaps entry (maybe none)
     params:
       - run.seed
       - eval_estimator

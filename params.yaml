@@ -25,27 +25,11 @@ pipeline:
   - labeler: oracle
     head: diffusion
     variant: full
-  - labeler: estimator
-    head: gaussian
-    variant: full
-  - labeler: estimator
-    head: diffusion
-    variant: no_masked_noise
-  - labeler: estimator
-    head: diffusion
-    variant: no_mask_aug
   methods:
   - ours
   - direct
   - oracle
-  - gaussian
-  - no_masked_noise
-  - no_mask_aug
-  imaps:
-  - full
-  - coords
-  - inv_focal
-  - none
+  imaps: []
 simgen:
   out_dir: data/simgen
   height: 64
@@ -688,11 +672,7 @@ eval_estimator:
     - 20.0
     max_frames: 0
   ablation:
-    variants:
-    - full
-    - coords
-    - inv_focal
-    - none
+    variants: []
     models_dir: models/estimator_ablation
     checkpoint: best.pt
     epochs: 3

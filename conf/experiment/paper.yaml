@@ -2,6 +2,16 @@
 # Preset "paper": the paper's settings (appendix A), sized for GPUs.
 run:
   preset: paper
+pipeline:                 # the paper's comparison and all of its ablations (Fig. 6 middle/right, Table 2)
+  policies:
+    - {labeler: estimator, head: diffusion, variant: full}
+    - {labeler: direct, head: diffusion, variant: full}
+    - {labeler: oracle, head: diffusion, variant: full}
+    - {labeler: estimator, head: gaussian, variant: full}
+    - {labeler: estimator, head: diffusion, variant: no_masked_noise}
+    - {labeler: estimator, head: diffusion, variant: no_mask_aug}
+  methods: [ours, direct, oracle, gaussian, no_masked_noise, no_mask_aug]
+  imaps: [full, coords, inv_focal, none]
 simgen:                   # paper sec. 3.2: 8M samples at 256x256 (~3 TB compressed; shard it over machines)
   height: 256
   width: 256

@@ -34,6 +34,8 @@ class StageContext:
         repo_root: where inputs (DVC outputs of earlier stages) are read from.
         out_root: where outputs are written (repo root, or the job folder under multirun).
         job: multirun job number or None.
+        tracked: False on the non-zero ranks of a ``torchrun`` launch: only rank 0 opens an MLflow run, and the
+            ``log_*`` methods do nothing elsewhere.
     """
 
     stage: str
@@ -41,6 +43,7 @@ class StageContext:
     out_root: Path
     job: int | None = None
     quiet: bool = False
+    tracked: bool = True
     _step: dict = field(default_factory=dict)
 
     def inp(self, rel: str | os.PathLike) -> Path:
@@ -53,6 +56,8 @@ class StageContext:
 
     # -- logging -------------------------------------------------------------------------------------------
     def log_metrics(self, metrics: dict[str, float], step: int | None = None) -> None:
+        if not self.tracked:
+            return
         import mlflow
 
         clean = {k: float(v) for k, v in metrics.items() if v is not None and np.isfinite(float(v))}
@@ -60,11 +65,15 @@ class StageContext:
             mlflow.log_metrics(clean, step=step)
 
     def log_params(self, params: dict[str, Any]) -> None:
+        if not self.tracked:
+            return
         import mlflow
 
         mlflow.log_params({k: str(v) for k, v in params.items()})
 
     def log_artifact(self, path: str | os.PathLike, artifact_path: str | None = None) -> None:
+        if not self.tracked:
+            return
         import mlflow
 
         p = Path(path)
@@ -72,17 +81,23 @@ class StageContext:
 
     def log_figure(self, fig: Any, name: str) -> None:
         import matplotlib.pyplot as plt
-        import mlflow
 
-        mlflow.log_figure(fig, name)
+        if self.tracked:
+            import mlflow
+
+            mlflow.log_figure(fig, name)
         plt.close(fig)
 
     def log_image(self, image: np.ndarray, name: str) -> None:
+        if not self.tracked:
+            return
         import mlflow
 
         mlflow.log_image(np.ascontiguousarray(image), artifact_file=name)
 
     def log_video(self, frames: np.ndarray | Sequence[np.ndarray], name: str, fps: float = 15.0) -> None:
+        if not self.tracked:
+            return
         import tempfile
 
         import mlflow
@@ -107,12 +122,20 @@ def _execute(stage: str, run: RunFn, cfg: Any, ctx: StageContext, parent_run_id:
     from motionfield import tracking
 
     _apply_threads(cfg)
+    if launch_rank() != 0:
+        ctx.tracked = False
+        return run(cfg, ctx) or {}
     name = stage if ctx.job is None else f"{stage}#{ctx.job}"
     with tracking.stage_run(stage, to_dict(cfg), experiment=cfg.run.experiment, root=root,
                             parent_run_id=parent_run_id, run_name=name):
         metrics = run(cfg, ctx) or {}
         ctx.log_metrics(metrics)
     return metrics
+
+
+def launch_rank() -> int:
+    """This process's rank under ``torchrun`` (the ``RANK`` environment variable), 0 otherwise."""
+    return int(os.environ.get("RANK", "0"))
 
 
 def _apply_threads(cfg: Any) -> None:

@@ -7,9 +7,17 @@ from motionfield import config as C
 
 
 def test_presets_compose_and_validate():
-    for preset in ("smoke", "tiny", "paper"):
+    for preset in ("smoke", "tiny", "ablations", "paper"):
         cfg = C.load(preset=preset)
         assert cfg.run.preset == preset
+
+
+def test_ablations_preset_is_tiny_plus_every_ablation():
+    tiny, abl = C.load(preset="tiny"), C.load(preset="ablations")
+    assert tiny.pipeline.imaps == [] and tiny.pipeline.methods == ["ours", "direct", "oracle"]
+    assert abl.pipeline.imaps == abl.eval_estimator.ablation.variants == ["full", "coords", "inv_focal", "none"]
+    assert set(abl.pipeline.methods) > set(tiny.pipeline.methods)
+    assert abl.estimator == tiny.estimator and abl.policy == tiny.policy and abl.demos == tiny.demos
 
 
 def test_committed_params_equal_default_composition(tmp_path):

@@ -98,3 +98,20 @@ def test_repo_layout_exists():
               "requirements.lock"):
         assert (REPO_ROOT / p).exists(), p
     assert "torch==2.13.0" in (REPO_ROOT / "requirements.lock").read_text().splitlines()
+
+
+def test_nonzero_torchrun_rank_runs_the_stage_without_an_mlflow_run(tmp_path, monkeypatch):
+    def logging_probe(cfg, ctx):
+        assert not ctx.tracked
+        ctx.log_metrics({"x": 1.0})
+        ctx.log_image(np.zeros((4, 4, 3), np.uint8), "img.png")
+        return _probe(cfg, ctx)
+
+    monkeypatch.setenv("RANK", "1")
+    metrics = run_stage("rank_probe", logging_probe, ["run.seed=3"], preset="smoke", root=tmp_path)
+    assert metrics == {"seed_metric": 3.0}
+    assert (tmp_path / "data/probe/out.txt").read_text() == "3"
+    monkeypatch.delenv("RANK")
+    run_stage("rank_probe0", _probe, ["run.seed=3"], preset="smoke", root=tmp_path)  # rank 0: one run
+    found = mlflow.search_runs(experiment_names=["motionfield"], filter_string="tags.stage LIKE 'rank_probe%'")
+    assert list(found["tags.stage"]) == ["rank_probe0"]

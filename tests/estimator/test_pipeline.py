@@ -70,3 +70,33 @@ def test_resume_key_ignores_logging_knobs_but_not_content(smoke_cfg):
     assert resume_key(c, man, 1) != k
     assert resume_key(smoke_cfg, {**man, "config_hash": "b"}, 1) != k
     assert resume_key(smoke_cfg, man, 2) != k
+
+
+@pytest.mark.slow
+def test_ablation_stage_trains_one_child_run_per_variant_in_the_paper_parameterisation(tmp_path):
+    from motionfield.estimator.model import read_checkpoint
+    from motionfield.estimator.pipeline import run_ablation
+
+    write_fake_dataset(tmp_path / "data/simgen", COUNTS)
+    metrics = run_stage("train_estimator_ablation", run_ablation,
+                        ["eval_estimator.ablation.variants=[none,coords]", "estimator.train.figures=0"],
+                        preset="smoke", root=tmp_path)
+    root = tmp_path / "models/estimator_ablation"
+    assert sorted(p.name for p in root.iterdir()) == ["coords", "none", "variants.json"]
+    for v in ("none", "coords"):
+        cfg = read_checkpoint(root / v / "best.pt")["config"]["estimator"]
+        assert cfg["intrinsics_map"] == v and cfg["train"]["epochs"] == 1
+        assert cfg["norm"]["flow_scaling"] == "pixels" and cfg["norm"]["motion_base"] == "none"
+        assert np.isfinite(metrics[f"{v}/val_motion_epe_mm"])
+    runs = mlflow.search_runs(experiment_names=["motionfield"],
+                              filter_string="tags.stage = 'train_estimator_ablation'")
+    assert sorted(runs["tags.intrinsics_map"].dropna()) == ["coords", "none"]
+    assert runs["tags.mlflow.parentRunId"].dropna().nunique() == 1
+
+
+def test_ablation_stage_without_variants_writes_only_the_folder(tmp_path):
+    from motionfield.estimator.pipeline import run_ablation
+
+    assert run_stage("train_estimator_ablation", run_ablation, ["eval_estimator.ablation.variants=[]"],
+                     preset="smoke", root=tmp_path) == {}
+    assert [p.name for p in (tmp_path / "models/estimator_ablation").iterdir()] == ["variants.json"]

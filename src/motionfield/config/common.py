@@ -46,9 +46,7 @@ class PolicySpec:
 
 def _default_policies() -> list[PolicySpec]:
     return [PolicySpec("estimator", "diffusion", "full"), PolicySpec("direct", "diffusion", "full"),
-            PolicySpec("oracle", "diffusion", "full"), PolicySpec("estimator", "gaussian", "full"),
-            PolicySpec("estimator", "diffusion", "no_masked_noise"),
-            PolicySpec("estimator", "diffusion", "no_mask_aug")]
+            PolicySpec("oracle", "diffusion", "full")]
 
 
 @dataclass
@@ -60,18 +58,18 @@ class PipelineConfig:
         labelers: labelers run on every task's demos.
         policies: policy trainings per task (labeler x head x variant).
         methods: evaluated methods per task (names of ``evaluate.methods``; each needs its policy in ``policies``).
-        imaps: intrinsics-map variants of the estimator ablation (paper Fig. 6 middle).
+        imaps: intrinsics-map variants of the estimator ablation (paper Fig. 6 middle); may be empty (the tiny
+            preset: ``train_estimator_ablation`` then trains nothing).
     """
 
     tasks: list[str] = field(default_factory=lambda: ["rotate", "track", "push", "wrench", "insert"])
     labelers: list[str] = field(default_factory=lambda: ["estimator", "direct", "oracle"])
     policies: list[PolicySpec] = field(default_factory=_default_policies)
-    methods: list[str] = field(default_factory=lambda: ["ours", "direct", "oracle", "gaussian",
-                                                        "no_masked_noise", "no_mask_aug"])
-    imaps: list[str] = field(default_factory=lambda: ["full", "coords", "inv_focal", "none"])
+    methods: list[str] = field(default_factory=lambda: ["ours", "direct", "oracle"])
+    imaps: list[str] = field(default_factory=list)
 
     def __post_init__(self) -> None:
-        for key in ("tasks", "labelers", "policies", "methods", "imaps"):
+        for key in ("tasks", "labelers", "policies", "methods"):
             vals = getattr(self, key)
             check(len(vals) >= 1, f"pipeline.{key}", vals, "must list at least one entry (every stage runs)")
         for i, p in enumerate(self.policies):

@@ -4,6 +4,7 @@
 """
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import json
 import os
@@ -86,3 +87,46 @@ def run(cfg: Any, ctx: Any) -> dict[str, float]:
         "train_steps": float(result.steps),
         "train_wall_s": result.wall_s,
     }
+
+
+# ------------------------------------------------------------------------------------ intrinsics-map ablation
+#: The ablation models train in the paper's parameterisation (pixel flow, no motion base), so that K reaches the
+#: network only through the intrinsics map (paper Fig. 6 middle).
+ABLATION_NORM = {"flow_scaling": "pixels", "motion_base": "none"}
+
+
+def ablation_config(cfg: Any, variant: str) -> Any:
+    """The full config of the ablation model for one ``estimator.intrinsics_map`` variant: the main estimator's
+    settings, ``eval_estimator.ablation.epochs`` epochs, :data:`ABLATION_NORM`, and its own output folders
+    (``<models_dir>/<variant>``, resume state under ``<models_dir>_resume/<variant>``)."""
+    ec, ab = cfg.estimator, cfg.eval_estimator.ablation
+    est = dataclasses.replace(ec, intrinsics_map=variant, out_dir=f"{ab.models_dir}/{variant}",
+                              resume_dir=f"{ab.models_dir}_resume/{variant}",
+                              train=dataclasses.replace(ec.train, epochs=ab.epochs),
+                              norm=dataclasses.replace(ec.norm, **ABLATION_NORM))
+    return dataclasses.replace(cfg, estimator=est)
+
+
+def run_ablation(cfg: Any, ctx: Any) -> dict[str, float]:
+    """Stage ``train_estimator_ablation``: one estimator per ``eval_estimator.ablation.variants`` entry (each an
+    MLflow child run), written to ``<models_dir>/<variant>/``; with no variant (the tiny preset) it only writes
+    the folder's ``variants.json``, so the DAG keeps its shape."""
+    import mlflow
+
+    from motionfield.io import save_json
+
+    ab = cfg.eval_estimator.ablation
+    out: dict[str, float] = {}
+    for variant in ab.variants:
+        vcfg = ablation_config(cfg, variant)
+        if ctx.tracked:
+            with mlflow.start_run(run_name=f"train_estimator[imap={variant}]", nested=True,
+                                  tags={"stage": "train_estimator_ablation", "intrinsics_map": variant}):
+                metrics = run(vcfg, ctx)
+        else:
+            metrics = run(vcfg, ctx)
+        out.update({f"{variant}/{k}": v for k, v in metrics.items()})
+    root = ctx.out(ab.models_dir)
+    root.mkdir(parents=True, exist_ok=True)
+    save_json(root / "variants.json", {"variants": list(ab.variants), "epochs": ab.epochs, "norm": ABLATION_NORM})
+    return out

@@ -3,7 +3,7 @@ run:
   seed: 0
   experiment: motionfield
   device: auto
-  num_threads: 0
+  num_threads: 1
 pipeline:
   tasks:
   - rotate
@@ -713,6 +713,7 @@ policy:
   crop_margin: 0.15
   crop_min_px: 16
   intrinsics_map: full
+  horizon: 1
   model:
     base_channels: 8
     channel_mults:
@@ -841,6 +842,7 @@ evaluate:
     min_points: 12
     ransac_iters: 64
     ransac_threshold_m: 0.003
+    ransac_rel_threshold: 0.3
     min_inlier_frac: 0.2
   video:
     episodes: 1

@@ -15,14 +15,16 @@ class RunConfig:
         seed: global seed; components derive their own streams from it.
         experiment: MLflow experiment that every stage run is logged to.
         device: torch device for models: "auto" (cuda when available), "cpu" or "cuda[:N]".
-        num_threads: torch / OpenCV CPU threads per process (0 = library default).
+        num_threads: torch / OpenCV CPU threads per process (0 = library default, all cores). 1 by default: on a
+            2-core machine shared with anything else, oversubscribed torch threads run 5-10x slower (measured:
+            2.2 vs 0.26 s per tiny estimator step beside one other 1-thread job).
     """
 
     preset: str = "tiny"
     seed: int = 0
     experiment: str = "motionfield"
     device: str = "auto"
-    num_threads: int = 0
+    num_threads: int = 1
 
     def __post_init__(self) -> None:
         check(self.seed >= 0, "run.seed", self.seed, "must be >= 0")

@@ -522,6 +522,15 @@ estimator:
       bg_shift_m:
       - 0.01
       - 0.3
+    flow_xy_boundary_bias:
+      enabled: true
+      prob: 0.5
+      shrink:
+      - 0.1
+      - 0.7
+      width_px:
+      - 8.0
+      - 40.0
 label:
   task: rotate
   videos: ''
@@ -578,7 +587,7 @@ label:
     fb_threshold_px: 1.0
     max_patch_error: 20.0
     lk:
-      win_size: 15
+      win_size: 7
       max_level: 2
       iterations: 30
       eps: 0.01
@@ -645,7 +654,7 @@ eval_estimator:
       fb_threshold_px: 1.0
       max_patch_error: 20.0
       lk:
-        win_size: 15
+        win_size: 7
         max_level: 2
         iterations: 30
         eps: 0.01
@@ -709,11 +718,11 @@ policy:
   resume_dir: models/policy_resume
   height: 48
   width: 64
-  view: full
+  view: crop
   crop_margin: 0.15
   crop_min_px: 16
   intrinsics_map: full
-  horizon: 1
+  horizon: 5
   model:
     base_channels: 8
     channel_mults:
@@ -760,10 +769,10 @@ policy:
     betas:
     - 0.9
     - 0.999
-    batch_size: 16
-    steps: 150
+    batch_size: 8
+    steps: 600
     epochs: 0.0
-    warmup_steps: 15
+    warmup_steps: 30
     schedule: cosine
     min_lr_ratio: 0.05
     grad_clip: 1.0

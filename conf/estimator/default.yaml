@@ -163,3 +163,9 @@ augment:
     xy_sigma_px: 2.0
     bg_prob: 0.5
     bg_shift_m: [0.01, 0.3]
+  # realistic: window trackers straddling the outline are pulled towards the static background
+  flow_xy_boundary_bias:
+    enabled: true
+    prob: 0.5
+    shrink: [0.1, 0.7]
+    width_px: [8.0, 40.0]

@@ -29,7 +29,7 @@ waving:
     fb_threshold_px: 1.0
     max_patch_error: 20.0
     lk:
-      win_size: 15
+      win_size: 7               # as label.tracker (15 px at 160x120: motion under-estimated ~20% at the outline)
       max_level: 2
       iterations: 30
       eps: 0.01
@@ -56,7 +56,7 @@ robustness:
   - 20.0
   max_frames: 0
 ablation:
-  variants: ${pipeline.imaps}   # the models the train_estimator_ablation matrix trains
+  variants: ${pipeline.imaps}   # the models train_estimator_ablation trains (none in the tiny preset)
   models_dir: models/estimator_ablation
   checkpoint: best.pt
   epochs: 3

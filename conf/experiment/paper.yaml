@@ -63,12 +63,17 @@ estimator:                # appendix A: 48 base channels, AdamW lr 5e-5, weight 
       prob: 1.0
 label:                    # paper sec. 4: SAM2 + CoTracker3 need local checkpoints (label.segmenter.sam2.checkpoint,
   workers: 0              # label.tracker.cotracker.checkpoint); the defaults keep sim masks + LK so it runs as-is
+  tracker:
+    lk: {win_size: 21, max_level: 3}   # the tiny 7-px window, scaled to 640x480
   labeler:
     estimator:
       batch_size: 64
 eval_estimator:
   synthetic:
     batch_size: 128
+  waving:
+    tracker:
+      lk: {win_size: 21, max_level: 3}
   robustness:
     std_mm: [0.0, 1.0, 2.0, 5.0, 10.0, 20.0, 40.0]
   ablation:
@@ -82,6 +87,7 @@ policy:                   # appendix A: 48 base channels, 4 down / 4 up, AdamW l
   height: 192             # the segmented full frame (640x480 / 2.5), as the paper
   width: 256
   view: full
+  horizon: 10            # 1/3 s ahead at 30 fps (tiny: 5 frames at 15 fps)
   model:
     base_channels: 48
     channel_mults: [1, 2, 4, 8, 16]

@@ -57,7 +57,7 @@ tracker:
   fb_threshold_px: 1.0
   max_patch_error: 20.0
   lk:
-    win_size: 15
+    win_size: 7                 # px at 160x120: a 15-px window straddles the outline and under-estimates the motion ~20% (paper preset: 21 at 640x480)
     max_level: 2
     iterations: 30
     eps: 0.01

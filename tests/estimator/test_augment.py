@@ -192,3 +192,22 @@ def test_observation_drops_tracks_with_large_dz_like_the_labeler(sample):
     m = sample["mask"]
     assert not o["valid"][5:9].any() and o["valid"][m].sum() == (m.sum() - m[5:9].sum())
     assert np.abs(o["flow"][2]).max() <= 0.1
+
+
+def test_boundary_bias_shrinks_outline_tracks_towards_zero_and_leaves_the_interior():
+    from motionfield.estimator.augment import AugState, FlowBoundaryBias
+    from motionfield.estimator.config import FlowBoundaryBiasConfig
+
+    mask = np.zeros((40, 40), bool)
+    mask[5:35, 5:35] = True
+    flow = np.stack([np.full((40, 40), 3.0, np.float32), np.full((40, 40), -2.0, np.float32)])
+    s = AugState(mask=mask, depth0=np.where(mask, 0.5, 0).astype(np.float32),
+                 depth1=np.where(mask, 0.5, 0).astype(np.float32), flow=flow.copy(), valid=mask.copy(),
+                 visible=mask.copy(), px_scale=1.0)
+    FlowBoundaryBias(FlowBoundaryBiasConfig(prob=1.0, shrink=[0.5, 0.5], width_px=[2.0, 2.0]))(
+        s, np.random.default_rng(0))
+    ratio = s.flow / flow
+    assert np.allclose(ratio[0], ratio[1])                      # direction kept, magnitude shrunk
+    assert 0.5 <= ratio[0, 5, 20] < 0.75                        # outline row: strongly pulled to 0
+    assert ratio[0, 20, 20] == pytest.approx(1.0, abs=1e-3)     # centre (15 px in): untouched
+    assert (ratio[0][~mask] == 1.0).all()

@@ -1,5 +1,6 @@
 """Residual bases of the motion head: exact on rigid motions, robust to outlier tracks, registry == config names."""
 import numpy as np
+import pytest
 import torch
 
 from motionfield import geometry as G
@@ -25,11 +26,12 @@ def test_registry_matches_the_config_names():
     assert set(MOTION_BASES) == set(MOTION_BASE_NAMES)
 
 
-def test_affine_base_reproduces_a_rigid_motion_and_ignores_outlier_tracks():
+@pytest.mark.parametrize("name", ["affine", "rigid"])
+def test_fitted_bases_reproduce_a_rigid_motion_and_ignore_outlier_tracks(name):
     unit = 0.002
     for outliers in (0.0, 0.2):
         s, m, args = _inputs(3, outliers)
-        base = MOTION_BASES["affine"](*args, unit)[0].numpy() * float(args[-1][0]) * unit
+        base = MOTION_BASES[name](*args, unit)[0].numpy() * float(args[-1][0]) * unit
         err = np.linalg.norm(base - s["motion"], axis=0)[s["mask"]]
         assert np.median(err) < 2e-4 and err.max() < 1.5e-3, (outliers, np.median(err), err.max())
 
@@ -42,4 +44,5 @@ def test_median_base_is_the_translation_and_none_is_zero():
     assert np.linalg.norm(base[:, 0, 0] - np.median(s["motion"][:, m], axis=1)) < 1e-3
     assert not MOTION_BASES["none"](*args, unit).any()
     empty = (args[0], args[1], torch.zeros_like(args[2]), args[3], args[4])
-    assert not MOTION_BASES["affine"](*empty, unit).any() and not MOTION_BASES["median"](*empty, unit).any()
+    for name in ("affine", "median", "rigid"):
+        assert not MOTION_BASES[name](*empty, unit).any(), name

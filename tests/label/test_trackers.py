@@ -141,3 +141,15 @@ def test_cotracker_glue_with_a_stand_in_model(tmp_path, monkeypatch):
 def test_every_registered_tracker_is_a_tracker():
     assert TRACKERS.names() == ["cotracker", "dis", "lk"]
     assert all(issubclass(TRACKERS.get(n), Tracker) for n in TRACKERS.names())
+
+
+def test_patch_error_takes_more_points_than_one_remap_call():
+    """Dense tracks at 640x480 exceed cv2.remap's SHRT_MAX rows."""
+    from motionfield.label.trackers import patch_error
+
+    rng = np.random.default_rng(0)
+    a = rng.integers(0, 255, (60, 80, 3), dtype=np.uint8)
+    p = rng.uniform(0, 70, (40000, 2))
+    e = patch_error(a, np.roll(a, 1, axis=1), p, p)
+    assert e.shape == (40000,) and (e[:5] == patch_error(a, np.roll(a, 1, axis=1), p[:5], p[:5])).all()
+    assert patch_error(a, a, p, p).max() == 0.0

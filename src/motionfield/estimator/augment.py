@@ -512,3 +512,18 @@ class Augmenter:
         s = self.state(sample)
         TRANSFORMS[name](getattr(self.cfg, name))(s, rng)
         return s
+
+
+@register("flow_xy_boundary_bias")
+class FlowBoundaryBias(AugTransform):
+    """Tracks near the outline report their flow times ``1 - s * exp(-d / w)``: a window tracker straddling the
+    outline is pulled towards the static background (d = distance to the outside, native px)."""
+
+    def __call__(self, s, rng):
+        if not s.mask.any():
+            return
+        padded = np.pad(s.mask.astype(np.uint8), 1)
+        d = cv2.distanceTransform(padded, cv2.DIST_L2, 3)[1:-1, 1:-1]
+        shrink = rng.uniform(*self.cfg.shrink)
+        factor = 1.0 - shrink * np.exp(-d / s.px(rng.uniform(*self.cfg.width_px)))
+        s.flow *= np.where(s.mask, factor, 1.0).astype(np.float32)[None]

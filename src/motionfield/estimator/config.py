@@ -14,7 +14,7 @@ INTRINSICS_VARIANTS: tuple[str, ...] = ("full", "coords", "inv_focal", "none")
 #: Pixel-flow input scalings (implemented in ``model.FLOW_SCALINGS``).
 FLOW_SCALING_NAMES: tuple[str, ...] = ("focal", "pixels")
 #: ``motionfield.estimator.motion_base.MOTION_BASES`` names (a test keeps them equal).
-MOTION_BASE_NAMES: tuple[str, ...] = ("none", "median", "affine")
+MOTION_BASE_NAMES: tuple[str, ...] = ("none", "median", "affine", "rigid")
 
 
 def _pair(key: str, value: list, lo: float | None = 0.0, hi: float | None = None, strict_lo: bool = False) -> None:
@@ -204,6 +204,19 @@ class OccludedTracksConfig:
 
 
 @dataclass
+class FlowBoundaryBiasConfig:
+    """Window trackers (LK, patch matching) whose window straddles the object's outline are pulled towards the
+    static background: a track at distance d (native pixels) from the outside reports its flow times
+    ``1 - s * exp(-d / w)``, s = U[shrink], w = U[width_px] (measured on the sim waving set with LK, 15-px
+    window at 160x120: motion under-estimated by 18-24% on average, concentrated at the outline)."""
+
+    enabled: bool = True
+    prob: float = 0.5
+    shrink: list[float] = field(default_factory=lambda: [0.1, 0.7])
+    width_px: list[float] = field(default_factory=lambda: [8.0, 40.0])
+
+
+@dataclass
 class AugmentConfig:
     """The on-the-fly noise model: every enabled transform, in a fresh random order per sample.
 
@@ -236,6 +249,7 @@ class AugmentConfig:
     flow_xy_correlated: FlowCorrelatedConfig = field(default_factory=FlowCorrelatedConfig)
     track_outliers: TrackOutliersConfig = field(default_factory=TrackOutliersConfig)
     occluded_tracks: OccludedTracksConfig = field(default_factory=OccludedTracksConfig)
+    flow_xy_boundary_bias: FlowBoundaryBiasConfig = field(default_factory=FlowBoundaryBiasConfig)
 
     def __post_init__(self) -> None:
         p = "estimator.augment"
@@ -251,11 +265,12 @@ TRANSFORM_FIELDS: tuple[str, ...] = (
     "depth_white", "depth_correlated", "depth_boundary", "depth_mask_iter", "flow_xy_white", "flow_z_white",
     "flow_z_correlated", "flow_z_mask_iter", "flow_z_boundary", "track_dropout", "subset_mask", "sensor_noise",
     "quantize", "flying_pixels", "shadow_holes", "flow_xy_correlated", "track_outliers", "occluded_tracks",
+    "flow_xy_boundary_bias",
 )
 
 _POSITIVE_PAIRS = {"log_scale", "corr_px", "width_px", "keep_frac", "sigma_ref_m", "offset_px"}
 _NONNEG_PAIRS = {"shift_m", "offset_m", "bg_shift_m"}
-_UNIT_PAIRS = {"area", "frac", "keep_frac"}
+_UNIT_PAIRS = {"area", "frac", "keep_frac", "shrink"}
 _PROBS = {"prob", "p_zero", "p_positive", "p_half_plane", "drop_prob", "bg_prob", "p_persistent"}
 
 
@@ -336,7 +351,8 @@ class NormConfig:
         default_depth_m: Z_ref of a sample whose input depth is all holes.
         motion_base: the motion head predicts a residual on this estimate from the input tracks
             (``motionfield.estimator.motion_base``): ``none`` (the paper: the whole field), ``median`` (robust
-            mean of the lifted tracks) or ``affine`` (robust first-order fit of the lifted tracks).
+            mean of the lifted tracks), ``affine`` (robust first-order fit) or ``rigid`` (robust SE(3) fit of the
+            lifted tracks).
     """
 
     depth_unit: float = 0.01

@@ -10,6 +10,9 @@ All bases work on the scaled inputs of ``MotionFieldEstimator.encode`` and retur
 - ``affine``: a robust (IRLS, Cauchy weights) first-order fit ``F ~ A (X - Xbar) + b`` of the lifted tracks
   against their 3D start points, evaluated at every pixel (input depth, Z_ref in holes). Rigid motions are a
   special case; a ridge on ``A`` falls back to the robust mean when the points do not constrain it.
+- ``rigid``: a robust (IRLS, Cauchy weights) weighted-Kabsch SE(3) of the lifted tracks, evaluated at every
+  pixel as ``(R - I)(X - Xbar) + (Ybar - Xbar)``: 6 degrees of freedom instead of 12, so noisy depth cannot
+  turn into shear or scale.
 
 "Lifted" = General Flow's lifting of a track: ``unproject(u + du, v + dv, Z + dz) - unproject(u, v, Z)``.
 """
@@ -101,5 +104,42 @@ def base_affine(depth, flow, valid, K, z_ref, motion_unit, iters: int = 6, ridge
     return out.transpose(1, 2).reshape(B, 3, H, W).to(flow.dtype)
 
 
+def base_rigid(depth, flow, valid, K, z_ref, motion_unit, iters: int = 6, cauchy_c: float = 2.4,
+               min_scale: float = 0.05) -> torch.Tensor:
+    """Robust rigid fit of the lifted tracks (see the module docstring), evaluated on every pixel; 0 where an
+    object has fewer than 3 valid tracks."""
+    B, H, W = depth.shape
+    dt = torch.float64
+    X0, D = lifted_tracks(depth, flow, K, z_ref)
+    w0 = valid.to(dt).reshape(B, -1)
+    P = X0.reshape(B, 3, -1).transpose(1, 2)
+    Q = P + D.reshape(B, 3, -1).transpose(1, 2)
+    on = w0[..., None] > 0
+    P, Q = torch.where(on, P, 0.0), torch.where(on, Q, 0.0)
+    w = w0
+    for _ in range(iters):
+        ws = w.sum(1).clamp(min=1e-12)[:, None]
+        pbar, qbar = (w[..., None] * P).sum(1) / ws, (w[..., None] * Q).sum(1) / ws
+        Hm = torch.einsum("bn,bni,bnj->bij", w, P - pbar[:, None], Q - qbar[:, None])
+        U, _, Vh = torch.linalg.svd(Hm + 1e-12 * torch.eye(3, dtype=dt, device=depth.device))
+        d = torch.sign(torch.linalg.det(Vh.transpose(1, 2) @ U.transpose(1, 2)))
+        S = torch.diag_embed(torch.stack([torch.ones_like(d), torch.ones_like(d), d], 1))
+        R = Vh.transpose(1, 2) @ S @ U.transpose(1, 2)
+        r = torch.linalg.norm(((P - pbar[:, None]) @ R.transpose(1, 2) + qbar[:, None]) - Q, dim=2) / motion_unit
+        scale = 1.4826 * torch.nanmedian(torch.where(w0 > 0, r, torch.full_like(r, float("nan"))), dim=1).values
+        scale = torch.nan_to_num(scale, nan=1.0).clamp(min=min_scale)
+        w = w0 / (1.0 + (r / (cauchy_c * scale[:, None])) ** 2)
+    zr = z_ref.to(dt)[:, None, None]
+    zf = torch.where(depth > 0, depth.to(dt) / zr, torch.ones_like(X0[:, 2]))
+    u, v = _grid(H, W, zf)
+    fx, fy, cx, cy = (K[:, i, j].to(dt)[:, None, None] for i, j in ((0, 0), (1, 1), (0, 2), (1, 2)))
+    Xa = torch.stack([(u - cx) / fx * zf, (v - cy) / fy * zf, zf], 1).reshape(B, 3, -1).transpose(1, 2)
+    eye = torch.eye(3, dtype=dt, device=depth.device)
+    out = ((Xa - pbar[:, None]) @ (R - eye).transpose(1, 2) + (qbar - pbar)[:, None]) / motion_unit
+    out = torch.where((w0.sum(1) < 3)[:, None, None], torch.zeros_like(out), out)
+    return out.transpose(1, 2).reshape(B, 3, H, W).to(flow.dtype)
+
+
 #: ``estimator.norm.motion_base`` name -> base function (depth, flow, valid, K, z_ref, motion_unit) -> B,3,H,W.
-MOTION_BASES: dict[str, MotionBase] = {"none": base_none, "median": base_median, "affine": base_affine}
+MOTION_BASES: dict[str, MotionBase] = {"none": base_none, "median": base_median, "affine": base_affine,
+                                        "rigid": base_rigid}

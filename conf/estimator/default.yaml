@@ -17,7 +17,7 @@ norm:
   flow_px_unit: 0.25
   input_clip: 50.0
   default_depth_m: 0.5
-  motion_base: affine        # residual on a robust affine fit of the lifted tracks (motionfield.estimator.motion_base)
+  motion_base: rigid         # residual on a robust SE(3) fit of the lifted tracks (motionfield.estimator.motion_base)
 loss:
   alpha: 3.0
   huber_delta: 1.0

@@ -43,6 +43,7 @@ estimator:                # appendix A: 48 base channels, AdamW lr 5e-5, weight 
   norm:
     flow_scaling: pixels  # the paper's pixel-flow input (inverse focal lengths from the intrinsics map)
     flow_px_unit: 1.0     # 4x the pixels of the 64x64 tiny preset
+    motion_base: none     # the paper's network predicts the whole field (tiny: a residual on a robust rigid fit)
   optim:
     lr: 5.0e-05
     weight_decay: 0.1

@@ -361,7 +361,7 @@ class NormConfig:
     flow_px_unit: float = 0.25
     input_clip: float = 50.0
     default_depth_m: float = 0.5
-    motion_base: str = "affine"
+    motion_base: str = "rigid"
 
     def __post_init__(self) -> None:
         for k in ("depth_unit", "motion_unit", "flow_px_unit", "input_clip", "default_depth_m"):

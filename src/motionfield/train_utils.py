@@ -76,13 +76,18 @@ def barrier(dist: DistInfo) -> None:
         torch.distributed.barrier()
 
 
+def all_reduce_sum(value: torch.Tensor, dist: DistInfo) -> torch.Tensor:
+    """Sum of a tensor over the processes, in place (itself when single-process)."""
+    if dist.distributed:
+        torch.distributed.all_reduce(value)
+    return value
+
+
 def all_reduce_mean(value: torch.Tensor, dist: DistInfo) -> torch.Tensor:
     """Mean of a tensor over the processes (itself when single-process)."""
     if not dist.distributed:
         return value
-    v = value.detach().clone()
-    torch.distributed.all_reduce(v)
-    return v / dist.world_size
+    return all_reduce_sum(value.detach().clone(), dist) / dist.world_size
 
 
 def wrap_ddp(model: nn.Module, dist: DistInfo) -> nn.Module:

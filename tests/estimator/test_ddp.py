@@ -22,7 +22,8 @@ def _worker(rank: int, world: int, port: int, root: str, q) -> None:
     import torch.distributed as dist
 
     from motionfield.config import load, to_dict
-    from motionfield.estimator.train import Trainer, init_distributed
+    from motionfield.estimator.train import Trainer
+    from motionfield.train_utils import init_distributed
     from tests.estimator.fake import fake_samples
 
     d = init_distributed("cpu")

@@ -5,7 +5,7 @@ import torch
 from motionfield.estimator.config import EstimatorConfig, UNetConfig
 from motionfield.estimator.data import EstimatorDataset
 from motionfield.estimator.model import CheckpointError, MotionFieldEstimator, intrinsics_channels
-from motionfield.estimator.train import save_checkpoint
+from motionfield.train_utils import save_checkpoint
 from motionfield.config import to_dict
 from motionfield.estimator.model import CHECKPOINT_FORMAT, CHECKPOINT_VERSION
 

@@ -7,6 +7,7 @@ import torch
 
 from motionfield.config import to_dict
 from motionfield.estimator import train as T
+from motionfield.train_utils import EMA, warmup_cosine
 from motionfield.estimator.model import MotionFieldEstimator
 from motionfield.estimator.data import EpochSampler, epoch_order
 
@@ -26,7 +27,7 @@ def cfg(est_cfg):
 
 
 def test_lr_schedule_warmup_then_cosine():
-    f = [T.lr_factor(s, 100, 10, 0.1) for s in range(101)]
+    f = [warmup_cosine(s, 100, 10, 0.1) for s in range(101)]
     assert f[0] == pytest.approx(0.1) and f[9] == pytest.approx(1.0)
     assert all(a >= b for a, b in zip(f[10:], f[11:])) and f[100] == pytest.approx(0.1)
 
@@ -43,7 +44,7 @@ def test_masked_huber_ignores_unmasked_pixels():
 
 def test_ema_is_updated_and_lags_the_model():
     net = torch.nn.Linear(2, 2)
-    ema = T.EMA(net, 0.9)
+    ema = EMA(net, 0.9)
     w0 = net.weight.detach().clone()
     with torch.no_grad():
         net.weight.add_(1.0)

@@ -13,7 +13,8 @@ from typing import Any
 import torch
 
 from motionfield.config import to_dict
-from motionfield.estimator.train import Dist, Logger, Trainer, init_distributed, resolve_device
+from motionfield.estimator.train import Logger, Trainer
+from motionfield.train_utils import DistInfo, init_distributed
 from motionfield.estimator.viz import augmentation_figure, prediction_figure
 from motionfield.simgen.shards import open_split, read_manifest
 
@@ -41,28 +42,27 @@ def data_info(manifest: dict) -> dict:
                                          "view")}
 
 
-def _threads(cfg: Any, dist: Dist, device: torch.device) -> None:
+def _threads(cfg: Any, dist: DistInfo, device: torch.device) -> None:
     if cfg.run.num_threads > 0:
         torch.set_num_threads(cfg.run.num_threads)
-    elif device.type == "cpu" and dist.active:
-        torch.set_num_threads(max(1, (os.cpu_count() or 1) // int(os.environ.get("LOCAL_WORLD_SIZE", dist.world))))
+    elif device.type == "cpu" and dist.distributed:
+        torch.set_num_threads(max(1, (os.cpu_count() or 1) // int(os.environ.get("LOCAL_WORLD_SIZE", dist.world_size))))
 
 
 def run(cfg: Any, ctx: Any) -> dict[str, float]:
     """Train the estimator on ``cfg.estimator.data_dir``; returns the headline metrics."""
     ec = cfg.estimator
-    want_cuda = cfg.run.device.startswith("cuda") or (cfg.run.device == "auto" and torch.cuda.is_available())
-    dist = init_distributed("cuda" if want_cuda else "cpu")
+    dist = init_distributed(cfg.run.device)
     try:
-        device = resolve_device(cfg.run.device, dist)
+        device = dist.device
         _threads(cfg, dist, device)
         data_root = ctx.inp(ec.data_dir)
         manifest = read_manifest(data_root)
         train = open_split(data_root, "train", cache_shards=4)
         val = open_split(data_root, "val", cache_shards=4)
-        key = resume_key(cfg, manifest, dist.world)
-        log = Logger(ctx, enabled=dist.main)
-        if dist.main and ec.train.figures:
+        key = resume_key(cfg, manifest, dist.world_size)
+        log = Logger(ctx, enabled=dist.is_main)
+        if dist.is_main and ec.train.figures:
             log.figure(lambda: augmentation_figure(val[0], ec.augment, cfg.run.seed), "augment/transforms.png")
         trainer = Trainer(ec, to_dict(cfg), train, val, seed=cfg.run.seed, out_dir=ctx.out(ec.out_dir),
                           resume_dir=ctx.out(ec.resume_dir) / key, resume_key=key, device=device, dist=dist,
@@ -70,11 +70,11 @@ def run(cfg: Any, ctx: Any) -> dict[str, float]:
                           data_info=data_info(manifest))
         log.metrics({"estimator/num_parameters": float(sum(p.numel() for p in trainer.model.parameters()))})
         result = trainer.fit()
-        if dist.main:
+        if dist.is_main:
             log.artifact(result.files["best"], "estimator")
             log.artifact(result.files["metrics"], "estimator")
     finally:
-        if dist.active:
+        if dist.distributed:
             import torch.distributed as tdist
 
             tdist.destroy_process_group()

@@ -8,7 +8,6 @@ uninterrupted one (up to float non-associativity on GPUs).
 """
 from __future__ import annotations
 
-import copy
 import math
 import os
 import time
@@ -34,6 +33,8 @@ from motionfield.estimator.model import (
     read_checkpoint,
 )
 from motionfield.io import atomic_path, save_json
+from motionfield.train_utils import (EMA, DistInfo, all_reduce_sum, barrier, save_checkpoint, warmup_cosine,
+                                    wrap_ddp)
 
 
 class NonFiniteLossError(FloatingPointError):
@@ -57,104 +58,6 @@ def loss_terms(model: MotionFieldEstimator, raw: dict[str, torch.Tensor], enc: E
     d = masked_huber(raw["depth"], tgt["depth"], mask, cfg.loss.huber_delta)
     m = masked_huber(raw["motion"], tgt["motion"], mask, cfg.loss.huber_delta)
     return {"depth": d, "motion": m, "total": d + cfg.loss.alpha * m}
-
-
-# -------------------------------------------------------------------------------------------------- EMA
-class EMA:
-    """Exponential moving average of a module's parameters and buffers, updated after every optimizer step
-    with decay ``min(decay, (1 + n) / (10 + n))`` (n = updates so far)."""
-
-    def __init__(self, module: nn.Module, decay: float):
-        self.decay = float(decay)
-        self.module = copy.deepcopy(module).eval()
-        for p in self.module.parameters():
-            p.requires_grad_(False)
-        self.updates = 0
-
-    @torch.no_grad()
-    def update(self, module: nn.Module) -> None:
-        d = min(self.decay, (1.0 + self.updates) / (10.0 + self.updates))
-        src = module.state_dict()
-        for k, v in self.module.state_dict().items():
-            if v.dtype.is_floating_point:
-                v.mul_(d).add_(src[k].detach(), alpha=1.0 - d)
-            else:
-                v.copy_(src[k])
-        self.updates += 1
-
-    def state_dict(self) -> dict[str, Any]:
-        return {"module": self.module.state_dict(), "updates": self.updates}
-
-    def load_state_dict(self, state: dict[str, Any]) -> None:
-        self.module.load_state_dict(state["module"])
-        self.updates = int(state["updates"])
-
-
-def lr_factor(step: int, total: int, warmup: int, min_ratio: float) -> float:
-    """Linear warm-up over ``warmup`` steps, then cosine from 1 to ``min_ratio`` at ``total``."""
-    if warmup and step < warmup:
-        return (step + 1) / warmup
-    t = min(1.0, (step - warmup) / max(1, total - warmup))
-    return min_ratio + (1.0 - min_ratio) * 0.5 * (1.0 + math.cos(math.pi * t))
-
-
-# ---------------------------------------------------------------------------------------------- DDP info
-@dataclass(frozen=True)
-class Dist:
-    """Process group membership (world 1 = no DDP)."""
-
-    rank: int = 0
-    world: int = 1
-    local_rank: int = 0
-
-    @property
-    def main(self) -> bool:
-        return self.rank == 0
-
-    @property
-    def active(self) -> bool:
-        return self.world > 1
-
-
-def init_distributed(device_kind: str) -> Dist:
-    """Join the torchrun process group when ``WORLD_SIZE`` > 1 (NCCL on CUDA, gloo on CPU)."""
-    world = int(os.environ.get("WORLD_SIZE", "1"))
-    if world <= 1:
-        return Dist()
-    import torch.distributed as dist
-
-    if not dist.is_initialized():
-        dist.init_process_group("nccl" if device_kind == "cuda" else "gloo")
-    return Dist(rank=dist.get_rank(), world=dist.get_world_size(),
-                local_rank=int(os.environ.get("LOCAL_RANK", "0")))
-
-
-def resolve_device(spec: str, dist: Dist) -> torch.device:
-    """``auto`` -> this rank's GPU when CUDA is available, else CPU."""
-    if spec == "auto":
-        spec = "cuda" if torch.cuda.is_available() else "cpu"
-    if spec.startswith("cuda"):
-        if not torch.cuda.is_available():
-            raise RuntimeError(f"run.device={spec!r} but CUDA is not available")
-        if spec == "cuda":
-            spec = f"cuda:{dist.local_rank}"
-        torch.cuda.set_device(torch.device(spec))
-    return torch.device(spec)
-
-
-def _all_reduce(t: torch.Tensor, dist: Dist) -> torch.Tensor:
-    if dist.active:
-        import torch.distributed as tdist
-
-        tdist.all_reduce(t)
-    return t
-
-
-def _barrier(dist: Dist) -> None:
-    if dist.active:
-        import torch.distributed as tdist
-
-        tdist.barrier()
 
 
 # ------------------------------------------------------------------------------------------------ logging
@@ -185,7 +88,7 @@ class Logger:
 # --------------------------------------------------------------------------------------------- validation
 @torch.no_grad()
 def evaluate(model: MotionFieldEstimator, loader: DataLoader, cfg: EstimatorConfig, device: torch.device,
-             dist: Dist, amp: bool = False) -> dict[str, float]:
+             dist: DistInfo, amp: bool = False) -> dict[str, float]:
     """Validation metrics over the loader (all ranks' shares combined): motion EPE (mm, mean over masked
     pixels; median of per-sample means), depth MAE (mm), losses."""
     model.eval()
@@ -206,7 +109,7 @@ def evaluate(model: MotionFieldEstimator, loader: DataLoader, cfg: EstimatorConf
         sums += torch.stack([epe.sum().double() * 1000, absd.sum().double() * 1000, npx.sum().double(),
                              terms["depth"].double(), terms["motion"].double(),
                              torch.ones((), dtype=torch.float64, device=device)])
-    _all_reduce(sums, dist)
+    all_reduce_sum(sums, dist)
     per_sample = _gather_floats(per_sample, dist)
     px, nb = sums[2].clamp_min(1).item(), sums[5].clamp_min(1).item()
     return {
@@ -218,12 +121,12 @@ def evaluate(model: MotionFieldEstimator, loader: DataLoader, cfg: EstimatorConf
     }
 
 
-def _gather_floats(values: list[float], dist: Dist) -> list[float]:
-    if not dist.active:
+def _gather_floats(values: list[float], dist: DistInfo) -> list[float]:
+    if not dist.distributed:
         return values
     import torch.distributed as tdist
 
-    out: list[Any] = [None] * dist.world
+    out: list[Any] = [None] * dist.world_size
     tdist.all_gather_object(out, values)
     return [v for part in out for v in part]
 
@@ -274,7 +177,7 @@ class Trainer:
 
     def __init__(self, cfg: EstimatorConfig, full_config: dict, train_source: Sequence[dict],
                  val_source: Sequence[dict], *, seed: int, out_dir: Path, resume_dir: Path, resume_key: str = "",
-                 device: torch.device, dist: Dist = Dist(), logger: Logger | None = None,
+                 device: torch.device, dist: DistInfo = DistInfo(), logger: Logger | None = None,
                  data_info: dict | None = None,
                  figure_fn: Callable[[MotionFieldEstimator, EstimatorDataset], Any] | None = None):
         self.cfg, self.full_config, self.seed = cfg, full_config, int(seed)
@@ -296,24 +199,19 @@ class Trainer:
         self.train_ds = EstimatorDataset(train_source, cfg, self.seed, "train")
         window = max(1, getattr(train_source, "cache_shards", 4))
         self.sampler = EpochSampler(shard_sizes_of(train_source), tc.batch_size, self.seed, dist.rank,
-                                    dist.world, window)
+                                    dist.world_size, window)
         self.total_steps = tc.epochs * self.sampler.batches_per_epoch
         self.sched = torch.optim.lr_scheduler.LambdaLR(
-            self.opt, lambda s: lr_factor(s, self.total_steps, oc.warmup_steps, oc.min_lr_ratio))
+            self.opt, lambda s: warmup_cosine(s, self.total_steps, oc.warmup_steps, oc.min_lr_ratio))
         n_val = len(val_source) if tc.val_max_samples == 0 else min(tc.val_max_samples, len(val_source))
         self.val_ds = EstimatorDataset(val_source, cfg, self.seed, "val", fixed_epoch=0)
-        val_idx = list(range(n_val))[dist.rank::dist.world]
+        val_idx = list(range(n_val))[dist.rank::dist.world_size]
         self.val_loader = self._loader(Subset(self.val_ds, val_idx), tc.val_batch_size, sampler=None)
         self.state = TrainState()
 
     # ---------------------------------------------------------------------------------------- plumbing
     def _wrap(self, model: nn.Module) -> nn.Module:
-        if not self.dist.active:
-            return model
-        from torch.nn.parallel import DistributedDataParallel
-
-        ids = [self.device.index] if self.device.type == "cuda" else None
-        return DistributedDataParallel(model, device_ids=ids)
+        return wrap_ddp(model, self.dist)
 
     def _loader(self, ds, batch_size: int, sampler) -> DataLoader:
         nw = self.cfg.train.num_workers
@@ -346,7 +244,7 @@ class Trainer:
     def _check_finite(self, values: dict[str, torch.Tensor], what: str) -> None:
         bad = torch.tensor([0.0 if torch.isfinite(v).all() else 1.0 for v in values.values()],
                            device=self.device).sum()
-        if _all_reduce(bad, self.dist).item() > 0:
+        if all_reduce_sum(bad, self.dist).item() > 0:
             shown = ", ".join(f"{k}={float(v.detach()):.4g}" for k, v in values.items())
             raise NonFiniteLossError(
                 f"non-finite {what} at step {self.state.step} (epoch {self.state.epoch}): {shown}; training "
@@ -397,7 +295,7 @@ class Trainer:
         self.log.metrics({f"val/{k}": v for k, v in metrics.items()}, step=self.state.step)
         if metrics["motion_epe_mm"] < self.state.best_epe:
             self.state.best_epe, self.state.best_epoch = metrics["motion_epe_mm"], epoch + 1
-            if self.dist.main:
+            if self.dist.is_main:
                 save_checkpoint(self.resume_dir / "best.pt", self._weights_payload(metrics))
         if self.figure_fn is not None and self.cfg.train.figures:
             self.log.figure(lambda: self.figure_fn(self.ema.module, self.val_ds), f"val/epoch_{epoch + 1:03d}.png")
@@ -422,14 +320,14 @@ class Trainer:
             "rng_torch": torch.get_rng_state(), "resume_key": self.resume_key,
             "train_state": {"step": s.step, "epoch": s.epoch, "batch_in_epoch": s.batch_in_epoch,
                             "best_epe": s.best_epe, "best_epoch": s.best_epoch, "history": s.history,
-                            "wall_s": s.wall_s, "world": self.dist.world},
+                            "wall_s": s.wall_s, "world": self.dist.world_size},
         })
         return p
 
     def _save_resume(self) -> None:
-        if self.dist.main:
+        if self.dist.is_main:
             save_checkpoint(self.resume_dir / "last.pt", self._resume_payload())
-        _barrier(self.dist)
+        barrier(self.dist)
 
     def _try_resume(self) -> None:
         path = self.resume_dir / "last.pt"
@@ -441,9 +339,9 @@ class Trainer:
                                   f"{ck.get('resume_key')!r}, this run {self.resume_key!r}); delete {path.parent} "
                                   f"or set estimator.train.resume=false")
         ts = ck["train_state"]
-        if ts.get("world") != self.dist.world:
+        if ts.get("world") != self.dist.world_size:
             raise CheckpointError(f"{path}: written by a run with {ts.get('world')} processes, this run has "
-                                  f"{self.dist.world}; resume with the same process count or delete {path.parent}")
+                                  f"{self.dist.world_size}; resume with the same process count or delete {path.parent}")
         self.model.load_state_dict(ck["raw_model"])
         self.ema.load_state_dict(ck["ema"])
         self.opt.load_state_dict(ck["optimizer"])
@@ -462,9 +360,9 @@ class Trainer:
         n_params = sum(p.numel() for p in self.model.parameters())
         result = TrainResult(best=best, final=final, best_epoch=s.best_epoch, steps=s.step, wall_s=s.wall_s,
                              num_parameters=n_params, files=files)
-        if self.dist.main:
+        if self.dist.is_main:
             self._write_outputs(result)
-        _barrier(self.dist)
+        barrier(self.dist)
         return result
 
     def _write_outputs(self, result: TrainResult) -> None:
@@ -476,20 +374,13 @@ class Trainer:
             save_json(tmp / "metrics.json", {
                 "best_epoch": result.best_epoch, "best": result.best, "final": result.final,
                 "history": self.state.history, "steps": result.steps, "wall_s": result.wall_s,
-                "num_parameters": result.num_parameters, "world_size": self.dist.world,
+                "num_parameters": result.num_parameters, "world_size": self.dist.world_size,
             })
         for name in ("last.pt", "best.pt"):
             (self.resume_dir / name).unlink(missing_ok=True)
         for d in (self.resume_dir, self.resume_dir.parent):  # the run's folder, then the root if now empty
             if d.is_dir() and not any(d.iterdir()):
                 d.rmdir()
-
-
-def save_checkpoint(path: Path, payload: dict[str, Any]) -> Path:
-    """Atomically ``torch.save`` a checkpoint dict."""
-    with atomic_path(path) as tmp:
-        torch.save(payload, tmp)
-    return Path(path)
 
 
 def _worker_init(_: int) -> None:

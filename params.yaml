@@ -336,7 +336,7 @@ estimator:
     flow_px_unit: 0.25
     input_clip: 50.0
     default_depth_m: 0.5
-    motion_base: affine
+    motion_base: rigid
   loss:
     alpha: 3.0
     huber_delta: 1.0

@@ -21,13 +21,14 @@ sim_overrides: []           # e.g. [distractors=3] or [appearance_seed=7]: the g
 policy_seed: 0
 torch_threads: 1            # 0 = run.num_threads; batch-1 inference is fastest on one thread on a small CPU
 control:
-  gain: 1.0                 # commanded motion per step = T_o ** gain
+  gain: 1.0                 # speed vs the demos: commanded motion per step = T_o ** (gain / policy horizon_frames)
   smoothing: 0.0            # EMA of the commanded twist over steps (0 = off)
   reference: measured       # measured | commanded: what T_a is applied to
   max_points: 1500
   min_points: 12
   ransac_iters: 64
   ransac_threshold_m: 0.003
+  ransac_rel_threshold: 0.3       # inlier threshold = max(ransac_threshold_m, this x median predicted motion)
   min_inlier_frac: 0.2
 video:
   episodes: 1               # rollout mp4s logged to MLflow

@@ -49,6 +49,7 @@ eval_estimator:           # seconds: a handful of samples / pairs, two noise lev
 policy:                   # seconds: a 3-level U-Net of 8 base channels at 24x32, 30 steps
   height: 24
   width: 32
+  horizon: 2
   model:
     base_channels: 8
     channel_mults: [1, 2, 4]

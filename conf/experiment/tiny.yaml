@@ -59,6 +59,9 @@ demos:                    # = conf/demos/default.yaml: 6 human demos per task
 waving:                   # = conf/waving/default.yaml: 8 videos of 3 s
   num_videos: 8
   duration_s: 3.0
-policy:                   # = conf/policy/default.yaml: 48x64 full frame, 8-base 5-level U-Net, 150 steps
+policy:                   # = conf/policy/default.yaml: 48x64 crop view, 8-base 5-level U-Net, 600 steps of 8,
+  view: crop
+  horizon: 5              # motion 5 frames (1/3 s) ahead
   optim:
-    steps: 150
+    batch_size: 8
+    steps: 600

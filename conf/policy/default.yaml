@@ -14,10 +14,12 @@ out_dir: models/policy          # writes <out_dir>/<task>/<labeler>/<head>[-<var
 resume_dir: models/policy_resume
 height: 48                      # policy input resolution (multiples of 16 with 5 U-Net levels)
 width: 64
-view: full                      # full (whole image, the paper) | crop (box around object + target; K carries it)
+view: crop                      # full (whole image, the paper) | crop (box around object + target; K carries it)
+                                # tiny: crop (the whole frame at 48x64 leaves ~12x5 px of a 9 cm block)
 crop_margin: 0.15
 crop_min_px: 16
 intrinsics_map: full            # full | coords | inv_focal | none
+horizon: 5                      # predict the motion horizon x label.stride frames ahead (labels composed)
 model:                          # estimator.unet.UNet (appendix A: 48 base channels, 5 levels, dual head)
   base_channels: 8
   channel_mults: [1, 2, 4, 8, 8]
@@ -53,10 +55,10 @@ optim:                          # paper: lr 1e-4, wd 0.01, batch 48, 1000 epochs
   lr: 0.002
   weight_decay: 0.01
   betas: [0.9, 0.999]
-  batch_size: 16
-  steps: 150
+  batch_size: 8                 # tiny: 600 x 8 beats 300 x 16 in the same ~50 s (val EPE 25.7 vs 33.9 mm)
+  steps: 600
   epochs: 0.0
-  warmup_steps: 15
+  warmup_steps: 30
   schedule: cosine
   min_lr_ratio: 0.05
   grad_clip: 1.0

@@ -191,3 +191,46 @@ def test_smoothing_keeps_a_constant_motion_and_damps_alternating_noise():
     a, b = make_T(np.eye(3), [0.004, 0, 0]), make_T(np.eye(3), [-0.004, 0, 0])
     out = [loop._smooth(x)[0, 3] for x in (a, b) * 5]
     assert abs(out[-1]) < 0.3 * 0.004
+
+
+def test_relative_threshold_accepts_a_noisy_field_of_a_large_motion():
+    """A 5 cm motion with 4 mm per-pixel noise: the 3 mm absolute threshold finds no consensus, a threshold
+    relative to the motion does, and the fit is the motion."""
+    rng = np.random.default_rng(4)
+    K = make_K(90.0, 90.0, 39.5, 29.5)
+    depth, mask = _box_depth()
+    T_o = make_T(so3_exp([0.0, 0.05, 0.0]), [0.05, 0.0, 0.0])
+    field = _field_of_motion(depth, mask, K, T_o)
+    field[1:][:, mask] += rng.normal(scale=0.004, size=(3, int(mask.sum()))).astype(np.float32)
+    with pytest.raises(NoActionError):
+        fit_object_motion(field, mask, K, ControlConfig(min_inlier_frac=0.5, ransac_rel_threshold=0.0), rng)
+    fit = fit_object_motion(field, mask, K, ControlConfig(min_inlier_frac=0.5, ransac_rel_threshold=0.3), rng)
+    np.testing.assert_allclose(fit.T_o[:3, 3], T_o[:3, 3], atol=3e-3)
+
+
+def test_act_executes_gain_over_horizon_of_the_predicted_motion():
+    """A policy predicting the motion 4 frames ahead: one control step commands T_o ** (gain / 4)."""
+    from motionfield.policy.policy import PolicyOutput
+
+    K = make_K(90.0, 90.0, 39.5, 29.5)
+    depth, mask = _box_depth()
+    T_o = make_T(so3_exp([0.0, 0.0, 0.2]), [0.04, 0.0, 0.0])
+
+    class Ahead:
+        horizon_frames = 4
+
+        def predict(self, obs, seed=0):
+            return PolicyOutput(field=_field_of_motion(depth, mask, K, T_o), mask=mask)
+
+    class Obs:
+        rgb = np.zeros((*depth.shape, 3), np.uint8)
+        masks = {"object": mask}
+        T_bc = np.eye(4)
+        T_bg = np.eye(4)
+
+    Obs.depth, Obs.K = depth, K
+    for gain in (1.0, 2.0):
+        loop = ClosedLoop(env=None, policy=Ahead(), segmenter=SimMaskSegmenter(), control=ControlConfig(gain=gain))
+        target, _, status = loop.act(Obs(), np.eye(4), np.random.default_rng(0), 0)
+        assert status == "move" and loop.horizon == 4
+        np.testing.assert_allclose(target, scale_motion(T_o, gain / 4), atol=1e-6)

@@ -113,3 +113,50 @@ def test_train_batches_are_reproducible(videos):
         assert (getattr(x1, k) == getattr(x2, k)).all()
     assert x1.imap.shape == (4, 4, 24, 32) and x1.rgb.shape == (4, 3, 24, 32)
     assert (x1.loss_mask <= x1.mask_object).all()
+
+
+def test_horizon_labels_compose_the_rigid_motions_of_consecutive_frames():
+    from motionfield.geometry import transform_points
+    from motionfield.policy.data import horizon_labels
+
+    lv = fake.make_video("chain", 3, frames=6, hole_frac=0.0)
+    field, valid = horizon_labels(lv, stride=1, horizon=3)
+    assert field.shape == lv.field.shape and valid.shape == lv.valid.shape
+    for t in range(len(lv)):
+        T = np.eye(4)
+        for j in range(t, min(t + 3, len(lv))):  # the chain stops at the video's end
+            T = lv.T_gt[j] @ T
+        m = valid[t]
+        assert m.sum() > 0.8 * lv.valid[t].sum()  # only tracks that leave the square's next mask are dropped
+        vs, us = np.nonzero(m)
+        P0 = unproject(np.stack([us, vs], -1).astype(float), field[t, 0, vs, us].astype(float), lv.K)
+        np.testing.assert_allclose(field[t, 1:, vs, us], transform_points(T, P0) - P0, atol=1.5e-3)
+        np.testing.assert_array_equal(field[t, 0][m], lv.field[t, 0][m])
+        assert not field[t][:, ~m].any()
+    f1, v1 = horizon_labels(lv, stride=1, horizon=1)
+    assert f1 is lv.field and v1 is lv.valid
+
+
+def test_composed_labels_drop_tracks_that_leave_the_next_label():
+    from motionfield.policy.data import compose_fields
+
+    K = np.array([[10.0, 0, 3.5], [0, 10.0, 2.5], [0, 0, 1]])
+    fields = np.zeros((2, 4, 6, 8), np.float32)
+    valid = np.zeros((2, 6, 8), bool)
+    valid[0, 2, 1:4] = True                    # three pixels move one pixel right (0.05 m at z = 0.5)
+    fields[0, 0, 2, 1:4], fields[0, 1, 2, 1:4] = 0.5, 0.05
+    valid[1, 2, 2:4] = True                    # the next label only knows two of their landing pixels
+    fields[1, 1, 2, 2:4] = 0.05
+    f, v = compose_fields(fields, valid, K)
+    assert v[2].tolist() == [False, True, True, False, False, False, False, False]
+    np.testing.assert_allclose(f[1, 2, 1:3], 0.10, atol=1e-6)
+    assert f[0, 2, 1] == 0.5 and not f[:, 2, 3].any()
+
+
+def test_frameset_uses_the_horizon(videos):
+    fs1 = build_frameset(videos[:1], replace(CFG, horizon=1))
+    fs3 = build_frameset(videos[:1], replace(CFG, horizon=3))
+    assert len(fs3) == len(fs1)
+    m = fs1.valid[0] & fs3.valid[0]
+    r = np.linalg.norm(fs3.field[0, 1:, m], axis=1).mean() / np.linalg.norm(fs1.field[0, 1:, m], axis=1).mean()
+    assert 2.0 < r < 3.0  # three decelerating steps of the fake's approach

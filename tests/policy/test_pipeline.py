@@ -50,6 +50,7 @@ def test_stage_writes_a_self_describing_policy(trained, head):
     assert not (root / "models" / "policy_resume").exists() or not any((root / "models" / "policy_resume").rglob("*.pt"))
     policy = Policy.load(out)
     assert policy.cfg.head == head and policy.meta["task"] == TASK and len(policy.meta["val_videos"]) == 1
+    assert policy.meta["label_stride"] == 1 and policy.horizon_frames == policy.cfg.horizon  # stride 1 labels
 
 
 @pytest.mark.parametrize("head", ["gaussian", "diffusion"])

@@ -33,9 +33,18 @@ from motionfield.sim.world import Observation as SimObservation
 
 
 class FieldPolicy(Protocol):
-    """What the loop needs of a policy (``motionfield.policy.Policy`` or a test double)."""
+    """What the loop needs of a policy (``motionfield.policy.Policy`` or a test double): ``predict``, and
+    optionally ``horizon_frames`` (how many frames ahead the predicted motion reaches; 1 when absent)."""
 
     def predict(self, obs: PolicyObservation, seed: int = 0) -> PolicyOutput: ...
+
+
+def policy_horizon(policy: Any) -> float:
+    """Frames ahead a policy's predicted motion reaches (its ``horizon_frames``, default 1)."""
+    h = float(getattr(policy, "horizon_frames", 1.0))
+    if not h > 0:
+        raise ValueError(f"policy horizon_frames={h} must be > 0")
+    return h
 
 
 class NoActionError(RuntimeError):
@@ -111,6 +120,7 @@ def fit_object_motion(field: np.ndarray, mask: np.ndarray, K: np.ndarray, ctl: C
                       rng: np.random.Generator) -> MotionFit:
     """The rigid object motion T_o (camera frame) a motion field describes: RANSAC + Kabsch on its point pairs.
 
+    The inlier threshold is ``max(ctl.ransac_threshold_m, ctl.ransac_rel_threshold * median |F_motion|)``.
     Raises :class:`NoActionError` with fewer than ``ctl.min_points`` valid pixels, a degenerate sample or too
     few inliers (``ctl.min_inlier_frac``).
     """
@@ -119,9 +129,10 @@ def fit_object_motion(field: np.ndarray, mask: np.ndarray, K: np.ndarray, ctl: C
     if n < ctl.min_points:
         raise NoActionError(f"{n} valid field pixels < min_points={ctl.min_points}")
     min_in = max(3, int(np.ceil(ctl.min_inlier_frac * n)))
+    threshold = max(ctl.ransac_threshold_m,
+                    ctl.ransac_rel_threshold * float(np.median(np.linalg.norm(P1 - P0, axis=1))))
     try:
-        fit = ransac_kabsch(P0, P1, iters=ctl.ransac_iters, threshold=ctl.ransac_threshold_m, rng=rng,
-                            min_inliers=min_in)
+        fit = ransac_kabsch(P0, P1, iters=ctl.ransac_iters, threshold=threshold, rng=rng, min_inliers=min_in)
     except GeometryError as err:
         raise NoActionError(str(err)) from None
     return MotionFit(T_o=fit.T, n_points=n, n_inliers=fit.n_inliers, rmse=fit.rmse)
@@ -315,6 +326,7 @@ class ClosedLoop:
         self.policy_seed = int(policy_seed)
         self.last_motion = np.eye(4)
         self._twist: np.ndarray | None = None
+        self.horizon = policy_horizon(policy)
 
     def step_limit(self, factor: float, min_steps: int) -> int:
         """Steps allowed for the current episode: ``factor`` x its demonstration's frames, at least min_steps."""
@@ -324,6 +336,8 @@ class ClosedLoop:
             sample_seed: int) -> tuple[np.ndarray, PolicyOutput | None, str]:
         """One controller step: observation -> (gripper target (4,4), the policy's output or None, status).
 
+        The commanded motion is ``T_o ** (control.gain / horizon)``: the policy's prediction reaches
+        ``horizon`` frames ahead (:func:`policy_horizon`), one control step is one frame.
         status is ``"move"`` or the reason of a hold (``"not_visible"``, ``"no_fit"``); a hold returns
         ``reference`` unchanged. The commanded camera-frame object motion is kept in ``self.last_motion``
         (identity on a hold).
@@ -339,7 +353,7 @@ class ClosedLoop:
             fit = fit_object_motion(out.field, out.mask, obs.K, self.control, rng)
         except NoActionError:
             return reference, out, "no_fit"
-        T_o = self._smooth(scale_motion(fit.T_o, self.control.gain))
+        T_o = self._smooth(scale_motion(fit.T_o, self.control.gain / self.horizon))
         self.last_motion = T_o
         return gripper_target(reference, obs.T_bc, T_o), out, "move"
 

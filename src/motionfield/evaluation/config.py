@@ -65,9 +65,10 @@ class ControlConfig:
     """Motion field -> gripper target (paper sec. 4 "Deployment").
 
     Attributes:
-        gain: the commanded object motion per control step is ``T_o ** gain`` (SE(3) power via the twist);
-            1 = reach the predicted pose in one step. The labels span ``label.stride`` frames, so
-            ``1 / stride`` replays the human's speed.
+        gain: speed relative to the demonstrations: the policy predicts the motion ``h`` frames ahead
+            (``horizon_frames`` of the policy: ``policy.horizon`` x the labels' stride; 1 for the ground-truth
+            field), the commanded object motion per control step is ``T_o ** (gain / h)`` (SE(3) power via the
+            twist), so 1 replays the human's speed and moves a fraction of the predicted motion each step.
         smoothing: exponential smoothing of the commanded motion over steps (0 = off): the commanded twist is
             ``(1 - smoothing) * new + smoothing * previous`` (camera frame), which averages out step-to-step
             noise of sampled fields (a random rotation error per step otherwise accumulates as tilt).
@@ -76,7 +77,9 @@ class ControlConfig:
         max_points: at most this many object pixels (seeded subsample) go into the fit.
         min_points: fewer valid field pixels than this -> no command this step (the gripper holds).
         ransac_iters: RANSAC minimal samples.
-        ransac_threshold_m: inlier residual of the rigid fit.
+        ransac_threshold_m: inlier residual of the rigid fit (the floor of the threshold).
+        ransac_rel_threshold: the inlier residual may also be this fraction of the field's median motion
+            (a fit over several frames of motion, or of a sampled field, has residuals that grow with it).
         min_inlier_frac: a fit whose inliers are fewer than this fraction of the points is rejected (hold).
     """
 
@@ -87,6 +90,7 @@ class ControlConfig:
     min_points: int = 12
     ransac_iters: int = 64
     ransac_threshold_m: float = 0.003
+    ransac_rel_threshold: float = 0.3
     min_inlier_frac: float = 0.2
 
     def __post_init__(self) -> None:
@@ -99,6 +103,8 @@ class ControlConfig:
               f"must be >= min_points={self.min_points}")
         check(self.ransac_iters >= 1, f"{p}.ransac_iters", self.ransac_iters, "must be >= 1")
         check(self.ransac_threshold_m > 0, f"{p}.ransac_threshold_m", self.ransac_threshold_m, "must be > 0")
+        check(0.0 <= self.ransac_rel_threshold <= 1.0, f"{p}.ransac_rel_threshold", self.ransac_rel_threshold,
+              "must be in [0, 1]")
         check(0.0 <= self.min_inlier_frac <= 1.0, f"{p}.min_inlier_frac", self.min_inlier_frac, "must be in [0, 1]")
 
 

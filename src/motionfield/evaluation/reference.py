@@ -28,6 +28,11 @@ class GroundTruthFieldPolicy:
         self.env = env
         self.lookahead_frames = float(lookahead_frames)
 
+    @property
+    def horizon_frames(self) -> float:
+        """Frames ahead the field reaches (the loop executes ``gain / horizon_frames`` of it per step)."""
+        return self.lookahead_frames
+
     def object_motion(self) -> np.ndarray:
         """T_o (4,4): the camera-frame motion from the current object pose to the path's next pose."""
         env = self.env

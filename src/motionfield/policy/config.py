@@ -162,10 +162,10 @@ class OptimConfig:
     lr: float = 2e-3
     weight_decay: float = 0.01
     betas: list[float] = field(default_factory=lambda: [0.9, 0.999])
-    batch_size: int = 16
-    steps: int = 150
+    batch_size: int = 8
+    steps: int = 600
     epochs: float = 0.0
-    warmup_steps: int = 15
+    warmup_steps: int = 30
     schedule: str = "cosine"
     min_lr_ratio: float = 0.05
     grad_clip: float = 1.0
@@ -248,6 +248,12 @@ class PolicyConfig:
             its size on each side, to the policy's aspect ratio, at least ``crop_min_px`` source pixels high; the
             intrinsics map carries the crop, so no geometry is lost: everything else is masked out anyway).
         intrinsics_map: intrinsics-map input variant (``geometry.intrinsics_map``).
+        horizon: the policy predicts the motion to the frame ``horizon * label stride`` frames ahead, composed
+            from that many consecutive labels (``policy.data.horizon_labels``); the controller executes
+            ``1 / (horizon * stride)`` of it per control step (``evaluate.control.gain`` = 1 replays the human's
+            speed). A demonstration stands still for a few frames at every via point of its path; one-frame
+            labels are ~0 there, so a policy of the current state stalls the robot where the human paused.
+            Labels farther ahead keep a direction there and average out the per-step noise of the labels.
     """
 
     task: str = "rotate"
@@ -263,10 +269,11 @@ class PolicyConfig:
     resume_dir: str = "models/policy_resume"
     height: int = 48
     width: int = 64
-    view: str = "full"
+    view: str = "crop"
     crop_margin: float = 0.15
     crop_min_px: int = 16
     intrinsics_map: str = "full"
+    horizon: int = 5
     model: UNetConfig = field(default_factory=lambda: UNetConfig(base_channels=8, channel_mults=[1, 2, 4, 8, 8]))
     diffusion: DiffusionConfig = field(default_factory=DiffusionConfig)
     augment: AugmentConfig = field(default_factory=AugmentConfig)
@@ -287,6 +294,7 @@ class PolicyConfig:
         check(self.crop_min_px >= 1, "policy.crop_min_px", self.crop_min_px, "must be >= 1")
         check(self.intrinsics_map in INTRINSICS_VARIANTS, "policy.intrinsics_map", self.intrinsics_map,
               f"must be one of {list(INTRINSICS_VARIANTS)}")
+        check(self.horizon >= 1, "policy.horizon", self.horizon, "must be >= 1 (label spans composed)")
         self.model.validate("policy.model")
         m = self.model.multiple
         check(self.height >= m and self.width >= m and self.height % m == 0 and self.width % m == 0,

@@ -19,7 +19,7 @@ import cv2
 import numpy as np
 import torch
 
-from motionfield.geometry import crop_resize, crop_resize_K, intrinsics_map
+from motionfield.geometry import crop_resize, crop_resize_K, intrinsics_map, project, unproject
 from motionfield.label.dataset import LabeledVideo
 from motionfield.policy.config import AugmentConfig, NormConfig, PolicyConfig
 
@@ -102,6 +102,60 @@ def intrinsics_channels(K: np.ndarray, hw: tuple[int, int], variant: str, f_ref:
     return np.stack([intrinsics_map(k, hw[0], hw[1], variant, f_ref) for k in K])
 
 
+# ---------------------------------------------------------------------------------------------- horizon
+def compose_fields(fields: np.ndarray, valid: np.ndarray, K: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The motion over a chain of consecutive labels: label 0 spans frame t -> t + s, label j frame
+    t + j s -> t + (j + 1) s (``s`` = the labels' stride).
+
+    Each labeled pixel p of label 0 is followed: P_0 = unproject(p, Z_0(p)), P_{j+1} = P_j + F_motion_j(q_j),
+    q_j = the nearest pixel of ``project(P_j)`` in label j (q_0 = p). A pixel whose track leaves the image or
+    lands off label j's validity is dropped (occluded, off the mask).
+
+    Args: fields (J,4,H,W) float32 [Z, dX, dY, dZ] m of the J labels, each in its own frame's camera frame (a
+    fixed camera: all the same frame); valid (J,H,W) bool; K (3,3).
+    Returns field (4,H,W) float32 = [Z_0, P_J - P_0] on the kept pixels (0 elsewhere), valid (H,W) bool.
+    """
+    J, _, H, W = fields.shape
+    vs, us = np.nonzero(valid[0] & (fields[0, 0] > 0))
+    P0 = unproject(np.stack([us, vs], axis=1).astype(np.float64), fields[0, 0, vs, us].astype(np.float64), K)
+    P = P0 + fields[0, 1:, vs, us].astype(np.float64)
+    keep = np.arange(vs.size)
+    for j in range(1, J):
+        q = np.rint(project(P, K)).astype(np.int64) if P.shape[0] else np.zeros((0, 2), np.int64)
+        ok = (q[:, 0] >= 0) & (q[:, 0] < W) & (q[:, 1] >= 0) & (q[:, 1] < H)
+        ok[ok] = valid[j, q[ok, 1], q[ok, 0]]
+        q, P, keep = q[ok], P[ok], keep[ok]
+        P = P + fields[j, 1:, q[:, 1], q[:, 0]].astype(np.float64)
+    out = np.zeros((4, H, W), np.float32)
+    ok_mask = np.zeros((H, W), bool)
+    kv, ku = vs[keep], us[keep]
+    ok_mask[kv, ku] = True
+    out[0, kv, ku] = fields[0, 0, kv, ku]
+    out[1:, kv, ku] = (P - P0[keep]).T.astype(np.float32)
+    return out, ok_mask
+
+
+def horizon_labels(lv: LabeledVideo, stride: int, horizon: int) -> tuple[np.ndarray, np.ndarray]:
+    """Labels of ``lv`` over ``horizon`` consecutive label spans (``horizon * stride`` frames ahead):
+    (field T,4,H,W float32, valid T,H,W bool), one per labeled frame t, composed with :func:`compose_fields`
+    from the labels of frames t, t + stride, ... that exist; the chain stops at the first missing one (the
+    video's end: the demonstrator's object is at rest after it), so every frame keeps a label.
+    ``horizon`` 1 returns the labels themselves."""
+    if horizon == 1:
+        return lv.field, lv.valid
+    index = {int(f): i for i, f in enumerate(lv.frame)}
+    fields, valids = np.empty_like(lv.field), np.empty_like(lv.valid)
+    for i, f in enumerate(lv.frame):
+        chain = [i]
+        for j in range(1, horizon):
+            nxt = index.get(int(f) + j * stride)
+            if nxt is None:
+                break
+            chain.append(nxt)
+        fields[i], valids[i] = compose_fields(lv.field[chain], lv.valid[chain], lv.K)
+    return fields, valids
+
+
 # ------------------------------------------------------------------------------------------------ frames
 @dataclass
 class FrameSet:
@@ -137,18 +191,20 @@ class FrameSet:
 _EMPTY_DTYPES = {"rgb": np.uint8, "depth": np.float32, "field": np.float32, "K": np.float64, "box": np.int64}
 
 
-def build_frameset(videos: Sequence[LabeledVideo], cfg: PolicyConfig) -> FrameSet:
+def build_frameset(videos: Sequence[LabeledVideo], cfg: PolicyConfig, stride: int = 1) -> FrameSet:
     """All frames of ``videos`` framed by ``cfg.view`` with at least ``cfg.train.min_valid_pixels`` labeled
-    object pixels at the policy resolution."""
+    object pixels at the policy resolution; the label of a frame is the motion over ``cfg.horizon`` label
+    spans of ``stride`` frames (:func:`horizon_labels`)."""
     hw = (cfg.height, cfg.width)
     keys = ("rgb", "depth", "mask_object", "mask_target", "field", "valid", "K", "box")
     cols: dict[str, list[np.ndarray]] = {k: [] for k in keys}
     vid, frm = [], []
     for vi, lv in enumerate(videos):
+        h_field, h_valid = horizon_labels(lv, stride, cfg.horizon)
         for t in range(len(lv)):
             box = view_box(cfg, lv.mask_object[t], lv.mask_target[t])
             obs = crop_observation(lv.rgb[t], lv.depth[t], lv.mask_object[t], lv.mask_target[t], lv.K, box, hw)
-            field, valid = crop_labels(lv.field[t], lv.valid[t], box, hw)
+            field, valid = crop_labels(h_field[t], h_valid[t], box, hw)
             valid &= obs["mask_object"]
             if int(valid.sum()) < cfg.train.min_valid_pixels:
                 continue

@@ -39,8 +39,9 @@ def load_framesets(pcfg: PolicyConfig, root: Path, seed: int) -> tuple[FrameSet,
     manifest, videos = open_labels(root)
     train_names, val_names = split_by_episode([v.name for v in videos], pcfg.train.val_fraction, seed)
     by_name = {v.name: v for v in videos}
-    train = build_frameset([by_name[n] for n in train_names], pcfg)
-    val = build_frameset([by_name[n] for n in val_names], pcfg)
+    stride = int(manifest.get("stride", 1))
+    train = build_frameset([by_name[n] for n in train_names], pcfg, stride)
+    val = build_frameset([by_name[n] for n in val_names], pcfg, stride)
     if len(train) == 0:
         raise PolicyDataError(f"{root}: no training frame has >= {pcfg.train.min_valid_pixels} labeled object "
                               f"pixels in the policy's view ({pcfg.view}, {pcfg.height}x{pcfg.width}; "
@@ -105,7 +106,8 @@ def _write_outputs(ctx: StageContext, cfg: Any, pcfg: PolicyConfig, out: TrainOu
     meta = {"task": pcfg.task, "labeler": pcfg.labeler, "head": pcfg.head, "variant": pcfg.variant,
             "train_videos": list(train_fs.names), "val_videos": list(val_fs.names), "steps": out.steps,
             "labels_manifest": hashlib.sha256(json.dumps(manifest, sort_keys=True).encode()).hexdigest()[:16],
-            "parameters": num_parameters(model)}
+            "parameters": num_parameters(model), "label_stride": int(manifest.get("stride", 1)),
+            "horizon_frames": int(manifest.get("stride", 1)) * pcfg.horizon}
     ckpt = checkpoint_dict(model, model.state_dict(), to_dict(cfg), meta)
     with atomic_path(ctx.out(pcfg.model_dir()), is_dir=True) as tmp:
         tmp.mkdir(parents=True, exist_ok=True)

@@ -102,6 +102,12 @@ class Policy:
     def hw(self) -> tuple[int, int]:
         return self.cfg.height, self.cfg.width
 
+    @property
+    def horizon_frames(self) -> int:
+        """Frames ahead the predicted motion reaches (``policy.horizon`` x the labels' stride; 1 for checkpoints
+        that do not say)."""
+        return int(self.meta.get("horizon_frames", 1))
+
     @classmethod
     def load(cls, path: str | os.PathLike, device: str = "cpu") -> "Policy":
         """The policy of a checkpoint written by ``train_policy`` (a ``policy.pt`` or its folder)."""

@@ -14,7 +14,6 @@ pipeline:
   labelers:
   - estimator
   - direct
-  - oracle
   policies:
   - labeler: estimator
     head: diffusion
@@ -22,13 +21,9 @@ pipeline:
   - labeler: direct
     head: diffusion
     variant: full
-  - labeler: oracle
-    head: diffusion
-    variant: full
   methods:
   - ours
   - direct
-  - oracle
   imaps: []
 simgen:
   out_dir: data/simgen

@@ -1,5 +1,5 @@
 # @package _global_
-# Preset "ablations": the tiny preset plus the paper's ablations at the same scale:
+# Preset "ablations": the tiny preset plus the oracle upper bound and the paper's ablations at the same scale:
 # the policy ablations of Table 2 (Gaussian head, diffusion without masked noise, without mask augmentation) and
 # the intrinsics-map ablation of Figure 6 middle (one estimator per variant, eval_estimator.ablation).
 # `dvc exp run -S experiment=ablations`; roughly three times the tiny preset's time.
@@ -9,6 +9,7 @@ defaults:
 run:
   preset: ablations
 pipeline:
+  labelers: [estimator, direct, oracle]
   policies:
     - {labeler: estimator, head: diffusion, variant: full}
     - {labeler: direct, head: diffusion, variant: full}

@@ -4,6 +4,7 @@ run:
   preset: paper
   num_threads: 0          # GPU machines: the libraries' own thread counts
 pipeline:                 # the paper's comparison and all of its ablations (Fig. 6 middle/right, Table 2)
+  labelers: [estimator, direct, oracle]
   policies:
     - {labeler: estimator, head: diffusion, variant: full}
     - {labeler: direct, head: diffusion, variant: full}

@@ -14,7 +14,7 @@ def test_presets_compose_and_validate():
 
 def test_ablations_preset_is_tiny_plus_every_ablation():
     tiny, abl = C.load(preset="tiny"), C.load(preset="ablations")
-    assert tiny.pipeline.imaps == [] and tiny.pipeline.methods == ["ours", "direct", "oracle"]
+    assert tiny.pipeline.imaps == [] and tiny.pipeline.methods == ["ours", "direct"]
     assert abl.pipeline.imaps == abl.eval_estimator.ablation.variants == ["full", "coords", "inv_focal", "none"]
     assert set(abl.pipeline.methods) > set(tiny.pipeline.methods)
     assert abl.estimator == tiny.estimator and abl.policy == tiny.policy and abl.demos == tiny.demos

@@ -47,8 +47,7 @@ class PolicySpec:
 
 
 def _default_policies() -> list[PolicySpec]:
-    return [PolicySpec("estimator", "diffusion", "full"), PolicySpec("direct", "diffusion", "full"),
-            PolicySpec("oracle", "diffusion", "full")]
+    return [PolicySpec("estimator", "diffusion", "full"), PolicySpec("direct", "diffusion", "full")]
 
 
 @dataclass
@@ -65,9 +64,9 @@ class PipelineConfig:
     """
 
     tasks: list[str] = field(default_factory=lambda: ["rotate", "track", "push", "wrench", "insert"])
-    labelers: list[str] = field(default_factory=lambda: ["estimator", "direct", "oracle"])
+    labelers: list[str] = field(default_factory=lambda: ["estimator", "direct"])
     policies: list[PolicySpec] = field(default_factory=_default_policies)
-    methods: list[str] = field(default_factory=lambda: ["ours", "direct", "oracle"])
+    methods: list[str] = field(default_factory=lambda: ["ours", "direct"])
     imaps: list[str] = field(default_factory=list)
 
     def __post_init__(self) -> None:

@@ -3,7 +3,7 @@ run:
   seed: 0
   experiment: motionfield
   device: auto
-  num_threads: 1
+  num_threads: 0
 pipeline:
   tasks:
   - rotate

@@ -2,7 +2,6 @@
 # Preset "paper": the paper's settings (appendix A), sized for GPUs.
 run:
   preset: paper
-  num_threads: 0          # GPU machines: the libraries' own thread counts
 pipeline:                 # the paper's comparison and all of its ablations (Fig. 6 middle/right, Table 2)
   labelers: [estimator, direct, oracle]
   policies:

@@ -2,6 +2,7 @@
 # Preset "smoke": seconds-scale, used by the tests (end-to-end DAG in a test).
 run:
   preset: smoke
+  num_threads: 1          # the tests run stages in parallel (pytest -n 2)
 pipeline:                 # the smallest DAG in which every stage runs once
   tasks: [push]
   labelers: [estimator, direct]

@@ -15,16 +15,17 @@ class RunConfig:
         seed: global seed; components derive their own streams from it.
         experiment: MLflow experiment that every stage run is logged to.
         device: torch device for models: "auto" (cuda when available), "cpu" or "cuda[:N]".
-        num_threads: torch / OpenCV CPU threads per process (0 = library default, all cores). 1 by default: on a
-            2-core machine shared with anything else, oversubscribed torch threads run 5-10x slower (measured:
-            2.2 vs 0.26 s per tiny estimator step beside one other 1-thread job).
+        num_threads: torch / OpenCV CPU threads per process (0 = library default, all cores). Stages run one at a
+            time under `dvc repro`, so all cores is fastest on an idle machine (tiny estimator step 239 vs 441 ms
+            with 2 vs 1 threads); on a machine shared with other jobs set 1: oversubscribed torch threads run
+            5-10x slower (2.2 s per step beside one other 1-thread job). The smoke preset (parallel tests) uses 1.
     """
 
     preset: str = "tiny"
     seed: int = 0
     experiment: str = "motionfield"
     device: str = "auto"
-    num_threads: int = 1
+    num_threads: int = 0
 
     def __post_init__(self) -> None:
         check(self.seed >= 0, "run.seed", self.seed, "must be >= 0")

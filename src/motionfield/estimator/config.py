@@ -9,6 +9,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 from motionfield.config import check, register_group
+from motionfield.config.training import AdamWConfig, HuberLossConfig, check_adamw, check_loss
 
 INTRINSICS_VARIANTS: tuple[str, ...] = ("full", "coords", "inv_focal", "none")
 #: Pixel-flow input scalings (implemented in ``model.FLOW_SCALINGS``).
@@ -373,39 +374,19 @@ class NormConfig:
 
 
 @dataclass
-class LossConfig:
+class LossConfig(HuberLossConfig):
     """Masked Huber on the normalised outputs: depth + alpha * motion (paper Eq. 2, alpha = 3)."""
 
-    alpha: float = 3.0
-    huber_delta: float = 1.0
-
     def __post_init__(self) -> None:
-        check(self.alpha >= 0, "estimator.loss.alpha", self.alpha, "must be >= 0")
-        check(self.huber_delta > 0, "estimator.loss.huber_delta", self.huber_delta, "must be > 0")
+        check_loss("estimator.loss", self)
 
 
 @dataclass
-class OptimConfig:
+class OptimConfig(AdamWConfig):
     """AdamW with linear warm-up then cosine decay to ``min_lr_ratio * lr``; gradient-norm clipping; EMA."""
 
-    lr: float = 3e-3
-    weight_decay: float = 0.01
-    betas: list[float] = field(default_factory=lambda: [0.9, 0.999])
-    warmup_steps: int = 50
-    min_lr_ratio: float = 0.02
-    grad_clip: float = 1.0
-    ema_decay: float = 0.995
-
     def __post_init__(self) -> None:
-        p = "estimator.optim"
-        check(self.lr > 0, f"{p}.lr", self.lr, "must be > 0")
-        check(self.weight_decay >= 0, f"{p}.weight_decay", self.weight_decay, "must be >= 0")
-        check(len(self.betas) == 2 and all(0 <= b < 1 for b in self.betas), f"{p}.betas", self.betas,
-              "must be two values in [0, 1)")
-        check(self.warmup_steps >= 0, f"{p}.warmup_steps", self.warmup_steps, "must be >= 0")
-        check(0 <= self.min_lr_ratio <= 1, f"{p}.min_lr_ratio", self.min_lr_ratio, "must be in [0, 1]")
-        check(self.grad_clip >= 0, f"{p}.grad_clip", self.grad_clip, "must be >= 0 (0 = off)")
-        check(0 <= self.ema_decay < 1, f"{p}.ema_decay", self.ema_decay, "must be in [0, 1)")
+        check_adamw("estimator.optim", self)
 
 
 @dataclass

@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from motionfield.config import ConfigError, check, register_group
+from motionfield.config.training import AdamWConfig, HuberLossConfig, check_adamw, check_loss
 from motionfield.estimator.config import INTRINSICS_VARIANTS, UNetConfig
 
 #: Registered heads (``motionfield.policy.model.HEADS``; a test keeps the two equal).
@@ -137,19 +138,15 @@ class NormConfig:
 
 
 @dataclass
-class LossConfig:
+class LossConfig(HuberLossConfig):
     """Masked Huber on the normalised field: depth + alpha * motion (paper Eq. L_pi, alpha = 3)."""
 
-    alpha: float = 3.0
-    huber_delta: float = 1.0
-
     def __post_init__(self) -> None:
-        check(self.alpha >= 0, "policy.loss.alpha", self.alpha, "must be >= 0")
-        check(self.huber_delta > 0, "policy.loss.huber_delta", self.huber_delta, "must be > 0")
+        check_loss("policy.loss", self)
 
 
 @dataclass
-class OptimConfig:
+class OptimConfig(AdamWConfig):
     """AdamW (paper: lr 1e-4, weight decay 0.01, batch 48, 1000 epochs), warm-up + cosine, EMA.
 
     Attributes:
@@ -160,33 +157,23 @@ class OptimConfig:
     """
 
     lr: float = 2e-3
-    weight_decay: float = 0.01
-    betas: list[float] = field(default_factory=lambda: [0.9, 0.999])
     batch_size: int = 8
     steps: int = 600
     epochs: float = 0.0
     warmup_steps: int = 30
     schedule: str = "cosine"
     min_lr_ratio: float = 0.05
-    grad_clip: float = 1.0
     ema_decay: float = 0.99
 
     def __post_init__(self) -> None:
         p = "policy.optim"
-        check(self.lr > 0, f"{p}.lr", self.lr, "must be > 0")
-        check(self.weight_decay >= 0, f"{p}.weight_decay", self.weight_decay, "must be >= 0")
-        check(len(self.betas) == 2 and all(0 <= b < 1 for b in self.betas), f"{p}.betas", self.betas,
-              "must be two values in [0, 1)")
+        check_adamw(p, self)
         check(self.batch_size >= 1, f"{p}.batch_size", self.batch_size, "must be >= 1")
         check(self.steps >= 0, f"{p}.steps", self.steps, "must be >= 0 (0 = from epochs)")
         check(self.epochs >= 0, f"{p}.epochs", self.epochs, "must be >= 0")
         check((self.steps > 0) != (self.epochs > 0), f"{p}.steps", self.steps,
               f"set exactly one of policy.optim.steps and policy.optim.epochs (epochs={self.epochs})")
-        check(self.warmup_steps >= 0, f"{p}.warmup_steps", self.warmup_steps, "must be >= 0")
         check(self.schedule in LR_SCHEDULES, f"{p}.schedule", self.schedule, f"must be one of {list(LR_SCHEDULES)}")
-        check(0 <= self.min_lr_ratio <= 1, f"{p}.min_lr_ratio", self.min_lr_ratio, "must be in [0, 1]")
-        check(self.grad_clip >= 0, f"{p}.grad_clip", self.grad_clip, "must be >= 0 (0 = off)")
-        check(0 <= self.ema_decay < 1, f"{p}.ema_decay", self.ema_decay, "must be in [0, 1)")
 
 
 @dataclass

@@ -8,6 +8,7 @@ the returned metrics. Under Hydra multirun (``-m key=a,b``) each job writes its 
 """
 from __future__ import annotations
 
+import functools
 import logging
 import os
 import sys
@@ -23,6 +24,15 @@ log = logging.getLogger("motionfield")
 
 RunFn = Callable[[Any, "StageContext"], "dict[str, float] | None"]
 PARENT_RUN_FILE = "mlflow_parent_run_id"
+
+
+def _if_tracked(method: Callable) -> Callable:
+    """A ``StageContext.log_*`` method that does nothing where the context is not tracked (torchrun rank > 0)."""
+    @functools.wraps(method)
+    def wrapper(self: "StageContext", *args: Any, **kwargs: Any) -> None:
+        if self.tracked:
+            method(self, *args, **kwargs)
+    return wrapper
 
 
 @dataclass
@@ -55,25 +65,22 @@ class StageContext:
         return p if p.is_absolute() else self.out_root / p
 
     # -- logging -------------------------------------------------------------------------------------------
+    @_if_tracked
     def log_metrics(self, metrics: dict[str, float], step: int | None = None) -> None:
-        if not self.tracked:
-            return
         import mlflow
 
         clean = {k: float(v) for k, v in metrics.items() if v is not None and np.isfinite(float(v))}
         if clean:
             mlflow.log_metrics(clean, step=step)
 
+    @_if_tracked
     def log_params(self, params: dict[str, Any]) -> None:
-        if not self.tracked:
-            return
         import mlflow
 
         mlflow.log_params({k: str(v) for k, v in params.items()})
 
+    @_if_tracked
     def log_artifact(self, path: str | os.PathLike, artifact_path: str | None = None) -> None:
-        if not self.tracked:
-            return
         import mlflow
 
         p = Path(path)
@@ -88,16 +95,14 @@ class StageContext:
             mlflow.log_figure(fig, name)
         plt.close(fig)
 
+    @_if_tracked
     def log_image(self, image: np.ndarray, name: str) -> None:
-        if not self.tracked:
-            return
         import mlflow
 
         mlflow.log_image(np.ascontiguousarray(image), artifact_file=name)
 
+    @_if_tracked
     def log_video(self, frames: np.ndarray | Sequence[np.ndarray], name: str, fps: float = 15.0) -> None:
-        if not self.tracked:
-            return
         import tempfile
 
         import mlflow

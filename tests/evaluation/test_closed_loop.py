@@ -177,7 +177,8 @@ def test_path_reference_locates_progress_and_the_demonstrated_motion():
     off = plan.pose(1.0).copy()
     off[1, 3] += 0.01  # 1 cm beside the path: same progress
     assert ref.locate(off) == pytest.approx(1.0, abs=0.011)
-    M = ref.demonstrated_motion(plan.pose(1.0))
+    ref.locate(plan.pose(1.0))
+    M = ref.demonstrated_motion()  # from the pose last located
     np.testing.assert_allclose(M @ plan.pose(1.0), plan.pose(1.1), atol=1e-9)
     assert ref.locate(T0) >= 1.0 - ref.backtrack - 1e-9  # progress does not jump back to the start
 

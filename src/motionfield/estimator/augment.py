@@ -480,6 +480,22 @@ class OccludedTracks(AugTransform):
             s.depth1[hole] = s.depth0[hole] + rng.uniform(*self.cfg.bg_shift_m, size=int(hole.sum()))
 
 
+
+@register("flow_xy_boundary_bias")
+class FlowBoundaryBias(AugTransform):
+    """Tracks near the outline report their flow times ``1 - s * exp(-d / w)``: a window tracker straddling the
+    outline is pulled towards the static background (d = distance to the outside, native px)."""
+
+    def __call__(self, s, rng):
+        if not s.mask.any():
+            return
+        padded = np.pad(s.mask.astype(np.uint8), 1)
+        d = cv2.distanceTransform(padded, cv2.DIST_L2, 3)[1:-1, 1:-1]
+        shrink = rng.uniform(*self.cfg.shrink)
+        factor = 1.0 - shrink * np.exp(-d / s.px(rng.uniform(*self.cfg.width_px)))
+        s.flow *= np.where(s.mask, factor, 1.0).astype(np.float32)[None]
+
+
 # ------------------------------------------------------------------------------------------------ pipeline
 class Augmenter:
     """The enabled transforms of an ``AugmentConfig``, applied in a random order per sample."""
@@ -513,17 +529,3 @@ class Augmenter:
         TRANSFORMS[name](getattr(self.cfg, name))(s, rng)
         return s
 
-
-@register("flow_xy_boundary_bias")
-class FlowBoundaryBias(AugTransform):
-    """Tracks near the outline report their flow times ``1 - s * exp(-d / w)``: a window tracker straddling the
-    outline is pulled towards the static background (d = distance to the outside, native px)."""
-
-    def __call__(self, s, rng):
-        if not s.mask.any():
-            return
-        padded = np.pad(s.mask.astype(np.uint8), 1)
-        d = cv2.distanceTransform(padded, cv2.DIST_L2, 3)[1:-1, 1:-1]
-        shrink = rng.uniform(*self.cfg.shrink)
-        factor = 1.0 - shrink * np.exp(-d / s.px(rng.uniform(*self.cfg.width_px)))
-        s.flow *= np.where(s.mask, factor, 1.0).astype(np.float32)[None]

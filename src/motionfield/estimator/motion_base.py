@@ -25,10 +25,18 @@ import torch
 MotionBase = Callable[..., torch.Tensor]
 
 
-def _grid(H: int, W: int, like: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-    v, u = torch.meshgrid(torch.arange(H, device=like.device, dtype=like.dtype),
-                          torch.arange(W, device=like.device, dtype=like.dtype), indexing="ij")
-    return u, v
+def _unproject(z: torch.Tensor, K: torch.Tensor, du: torch.Tensor | None = None,
+               dv: torch.Tensor | None = None) -> torch.Tensor:
+    """``B,3,H,W`` float64 camera points of every pixel (u + du, v + dv) at depth ``z`` (``B,H,W``, any unit)."""
+    B, H, W = z.shape
+    dt = torch.float64
+    v, u = torch.meshgrid(torch.arange(H, device=z.device, dtype=dt), torch.arange(W, device=z.device, dtype=dt),
+                          indexing="ij")
+    fx, fy, cx, cy = (K[:, i, j].to(dt)[:, None, None] for i, j in ((0, 0), (1, 1), (0, 2), (1, 2)))
+    uu = u if du is None else u + du.to(dt)
+    vv = v if dv is None else v + dv.to(dt)
+    z = z.to(dt)
+    return torch.stack([(uu - cx) / fx * z, (vv - cy) / fy * z, z], 1)
 
 
 def lifted_tracks(depth: torch.Tensor, flow: torch.Tensor, K: torch.Tensor, z_ref: torch.Tensor
@@ -41,16 +49,33 @@ def lifted_tracks(depth: torch.Tensor, flow: torch.Tensor, K: torch.Tensor, z_re
         X0 ``B,3,H,W`` (start point / Z_ref), D ``B,3,H,W`` (lifted motion / Z_ref); meaningful where a track is
         valid.
     """
-    B, H, W = depth.shape
-    dt = torch.float64
-    u, v = _grid(H, W, depth.to(dt))
-    fx, fy, cx, cy = (K[:, i, j].to(dt)[:, None, None] for i, j in ((0, 0), (1, 1), (0, 2), (1, 2)))
-    zr = z_ref.to(dt)[:, None, None]
-    z0 = depth.to(dt) / zr
-    z1 = (depth.to(dt) + flow[:, 2].to(dt)) / zr
-    X0 = torch.stack([(u - cx) / fx * z0, (v - cy) / fy * z0, z0], 1)
-    X1 = torch.stack([(u + flow[:, 0].to(dt) - cx) / fx * z1, (v + flow[:, 1].to(dt) - cy) / fy * z1, z1], 1)
+    zr = z_ref.to(torch.float64)[:, None, None]
+    X0 = _unproject(depth.to(torch.float64) / zr, K)
+    X1 = _unproject((depth.to(torch.float64) + flow[:, 2].to(torch.float64)) / zr, K, flow[:, 0], flow[:, 1])
     return X0, X1 - X0
+
+
+def _field_points(depth: torch.Tensor, K: torch.Tensor, z_ref: torch.Tensor) -> torch.Tensor:
+    """``B,N,3`` points / Z_ref where a base is evaluated: every pixel at its input depth (Z_ref in holes)."""
+    B = depth.shape[0]
+    zr = z_ref.to(torch.float64)[:, None, None]
+    zf = torch.where(depth > 0, depth.to(torch.float64) / zr, torch.ones_like(depth, dtype=torch.float64))
+    return _unproject(zf, K).reshape(B, 3, -1).transpose(1, 2)
+
+
+def _cauchy_weights(w0: torch.Tensor, r: torch.Tensor, cauchy_c: float, min_scale: float) -> torch.Tensor:
+    """IRLS weights ``w0 / (1 + (r / (c s))^2)`` for residuals ``r`` (``B,N``), s = the robust (MAD) residual
+    scale of the valid tracks, floored at ``min_scale`` so that near-perfect tracks keep finite weights."""
+    scale = 1.4826 * torch.nanmedian(torch.where(w0 > 0, r, torch.full_like(r, float("nan"))), dim=1).values
+    scale = torch.nan_to_num(scale, nan=1.0).clamp(min=min_scale)
+    return w0 / (1.0 + (r / (cauchy_c * scale[:, None])) ** 2)
+
+
+def _to_image(out: torch.Tensor, w0: torch.Tensor, shape: tuple[int, ...], dtype: torch.dtype) -> torch.Tensor:
+    """``B,N,3`` base values -> ``B,3,H,W``, 0 for objects with fewer than 3 valid tracks."""
+    B, H, W = shape
+    out = torch.where((w0.sum(1) < 3)[:, None, None], torch.zeros_like(out), out)
+    return out.transpose(1, 2).reshape(B, 3, H, W).to(dtype)
 
 
 def base_none(depth, flow, valid, K, z_ref, motion_unit) -> torch.Tensor:
@@ -71,9 +96,9 @@ def base_affine(depth, flow, valid, K, z_ref, motion_unit, iters: int = 6, ridge
     """Robust affine fit of the lifted tracks (see the module docstring), evaluated on every pixel.
 
     ``ridge`` (relative to the number of tracks) regularises ``A`` only; ``min_scale`` (motion units) floors the
-    robust residual scale so that near-perfect tracks do not get vanishing weights.
+    robust residual scale (:func:`_cauchy_weights`).
     """
-    B, H, W = depth.shape
+    B = depth.shape[0]
     dt = torch.float64
     X0, D = lifted_tracks(depth, flow, K, z_ref)
     w0 = valid.to(dt).reshape(B, -1)
@@ -90,25 +115,17 @@ def base_affine(depth, flow, valid, K, z_ref, motion_unit, iters: int = 6, ridge
     for _ in range(iters):
         A = torch.einsum("bn,bni,bnj->bij", w, Dm, Dm) + reg + 1e-9 * eye
         Mt = torch.linalg.solve(A, torch.einsum("bn,bni,bnj->bij", w, Dm, Ff))          # B,4,3
-        r = torch.linalg.norm(Ff - Dm @ Mt, dim=2)
-        scale = 1.4826 * torch.nanmedian(torch.where(w0 > 0, r, torch.full_like(r, float("nan"))), dim=1).values
-        scale = torch.nan_to_num(scale, nan=1.0).clamp(min=min_scale)
-        w = w0 / (1.0 + (r / (cauchy_c * scale[:, None])) ** 2)
-    Mt = torch.where((w0.sum(1) < 3)[:, None, None], torch.zeros_like(Mt), Mt)
-    zr = z_ref.to(dt)[:, None, None]
-    zf = torch.where(depth > 0, depth.to(dt) / zr, torch.ones_like(X0[:, 2]))
-    u, v = _grid(H, W, zf)
-    fx, fy, cx, cy = (K[:, i, j].to(dt)[:, None, None] for i, j in ((0, 0), (1, 1), (0, 2), (1, 2)))
-    Xa = torch.stack([(u - cx) / fx * zf, (v - cy) / fy * zf, zf], 1).reshape(B, 3, -1).transpose(1, 2)
+        w = _cauchy_weights(w0, torch.linalg.norm(Ff - Dm @ Mt, dim=2), cauchy_c, min_scale)
+    Xa = _field_points(depth, K, z_ref)
     out = torch.cat([Xa - xbar[:, None], torch.ones_like(Xa[..., :1])], 2) @ Mt
-    return out.transpose(1, 2).reshape(B, 3, H, W).to(flow.dtype)
+    return _to_image(out, w0, depth.shape, flow.dtype)
 
 
 def base_rigid(depth, flow, valid, K, z_ref, motion_unit, iters: int = 6, cauchy_c: float = 2.4,
                min_scale: float = 0.05) -> torch.Tensor:
     """Robust rigid fit of the lifted tracks (see the module docstring), evaluated on every pixel; 0 where an
     object has fewer than 3 valid tracks."""
-    B, H, W = depth.shape
+    B = depth.shape[0]
     dt = torch.float64
     X0, D = lifted_tracks(depth, flow, K, z_ref)
     w0 = valid.to(dt).reshape(B, -1)
@@ -116,28 +133,21 @@ def base_rigid(depth, flow, valid, K, z_ref, motion_unit, iters: int = 6, cauchy
     Q = P + D.reshape(B, 3, -1).transpose(1, 2)
     on = w0[..., None] > 0
     P, Q = torch.where(on, P, 0.0), torch.where(on, Q, 0.0)
+    eye = torch.eye(3, dtype=dt, device=depth.device)
     w = w0
     for _ in range(iters):
         ws = w.sum(1).clamp(min=1e-12)[:, None]
         pbar, qbar = (w[..., None] * P).sum(1) / ws, (w[..., None] * Q).sum(1) / ws
         Hm = torch.einsum("bn,bni,bnj->bij", w, P - pbar[:, None], Q - qbar[:, None])
-        U, _, Vh = torch.linalg.svd(Hm + 1e-12 * torch.eye(3, dtype=dt, device=depth.device))
+        U, _, Vh = torch.linalg.svd(Hm + 1e-12 * eye)
         d = torch.sign(torch.linalg.det(Vh.transpose(1, 2) @ U.transpose(1, 2)))
         S = torch.diag_embed(torch.stack([torch.ones_like(d), torch.ones_like(d), d], 1))
         R = Vh.transpose(1, 2) @ S @ U.transpose(1, 2)
         r = torch.linalg.norm(((P - pbar[:, None]) @ R.transpose(1, 2) + qbar[:, None]) - Q, dim=2) / motion_unit
-        scale = 1.4826 * torch.nanmedian(torch.where(w0 > 0, r, torch.full_like(r, float("nan"))), dim=1).values
-        scale = torch.nan_to_num(scale, nan=1.0).clamp(min=min_scale)
-        w = w0 / (1.0 + (r / (cauchy_c * scale[:, None])) ** 2)
-    zr = z_ref.to(dt)[:, None, None]
-    zf = torch.where(depth > 0, depth.to(dt) / zr, torch.ones_like(X0[:, 2]))
-    u, v = _grid(H, W, zf)
-    fx, fy, cx, cy = (K[:, i, j].to(dt)[:, None, None] for i, j in ((0, 0), (1, 1), (0, 2), (1, 2)))
-    Xa = torch.stack([(u - cx) / fx * zf, (v - cy) / fy * zf, zf], 1).reshape(B, 3, -1).transpose(1, 2)
-    eye = torch.eye(3, dtype=dt, device=depth.device)
+        w = _cauchy_weights(w0, r, cauchy_c, min_scale)
+    Xa = _field_points(depth, K, z_ref)
     out = ((Xa - pbar[:, None]) @ (R - eye).transpose(1, 2) + (qbar - pbar)[:, None]) / motion_unit
-    out = torch.where((w0.sum(1) < 3)[:, None, None], torch.zeros_like(out), out)
-    return out.transpose(1, 2).reshape(B, 3, H, W).to(flow.dtype)
+    return _to_image(out, w0, depth.shape, flow.dtype)
 
 
 #: ``estimator.norm.motion_base`` name -> base function (depth, flow, valid, K, z_ref, motion_unit) -> B,3,H,W.

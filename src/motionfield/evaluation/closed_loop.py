@@ -231,11 +231,10 @@ class PathReference:
         """Fraction (0..1) of the demonstrated path's duration reached."""
         return self.t / self.plan.duration if self.plan.duration > 0 else 1.0
 
-    def demonstrated_motion(self, T_bo: np.ndarray) -> np.ndarray:
-        """The demonstrator's object motion over one control step (4,4, base frame) from the path pose nearest
-        to ``T_bo``."""
-        t = self.locate(T_bo)
-        return self.plan.pose(t + self.dt) @ invert(self.plan.pose(t))
+    def demonstrated_motion(self) -> np.ndarray:
+        """The demonstrator's object motion over one control step (4,4, base frame) from the path pose last
+        located (:meth:`locate`)."""
+        return self.plan.pose(self.t + self.dt) @ invert(self.plan.pose(self.t))
 
 
 # ------------------------------------------------------------------------------------------------ the loop
@@ -378,6 +377,7 @@ class ClosedLoop:
         self._twist = None
         limit = max_steps if max_steps is not None else self.step_limit(factor, min_steps)
         trace = _Trace(demo=PathReference(env.plan, env.fps), positions=[env.object_pose()[:3, 3]])
+        trace.demo.locate(env.object_pose())
         first_success: int | None = 0 if env.success() else None
         steps = 0
         while first_success is None and steps < limit:
@@ -408,7 +408,7 @@ class ClosedLoop:
         if status != "move":
             trace.reasons[status] = trace.reasons.get(status, 0) + 1
         else:
-            T_ref = invert(env.T_bc) @ trace.demo.demonstrated_motion(env.object_pose()) @ env.T_bc
+            T_ref = invert(env.T_bc) @ trace.demo.demonstrated_motion() @ env.T_bc
             trace.agreement.append(action_agreement(self.last_motion, T_ref,
                                                     obs.poses[self.segmenter.object_name][:3, 3]))
         if record:
@@ -416,8 +416,9 @@ class ClosedLoop:
         t1 = time.perf_counter()
         obs = env.step_to(target)
         trace.sim_s.append(time.perf_counter() - t1)
-        trace.positions.append(env.object_pose()[:3, 3])
-        trace.demo.locate(env.object_pose())
+        T_bo = env.object_pose()
+        trace.positions.append(T_bo[:3, 3])
+        trace.demo.locate(T_bo)
         return obs
 
     def render_frame(self, obs: SimObservation, out: PolicyOutput | None, step: int, status: str) -> np.ndarray:

@@ -120,6 +120,7 @@ class WavingPair:
     t2: int
     mask: np.ndarray
     tracks: Tracks
+    truth: MotionFieldLabel | None = None  # the simulator's field (videos with clean depth), computed once
 
 
 @dataclass
@@ -158,8 +159,10 @@ def load_waving(root: Path, wc: WavingEvalConfig, tracker: Tracker, seed: int,
         m = v.masks[wc.object]
         frames, _ = frame_pairs(m, wc.stride, wc.frame_step, wc.max_frames, wc.min_mask_pixels)
         rng = np.random.default_rng([seed, vi])
+        oracle = OracleLabeler() if v.depth_clean is not None else None
         pairs = [WavingPair(vi, t, t + wc.stride, m[t],
-                            tracker.track(v.rgb[t:t + wc.stride + 1], sample_object_points(m[t], rng, wc.sampling)))
+                            tracker.track(v.rgb[t:t + wc.stride + 1], sample_object_points(m[t], rng, wc.sampling)),
+                            None if oracle is None else oracle.label(v, t, t + wc.stride, m[t], None, obj=wc.object))
                  for t in frames]
         out.append(WavingVideo(video=v, object_name=object_name(v), pairs=pairs))
     return out
@@ -225,7 +228,6 @@ def waving_records(labeler: Labeler, waving: list[WavingVideo], wc: WavingEvalCo
     ``keep_labels``, the labels themselves (for pictures).
     """
     records, kept = [], {}
-    oracle = OracleLabeler()
     for wv in waving:
         pairs = wv.pairs[:max_frames] if max_frames else wv.pairs
         if not pairs:
@@ -240,8 +242,8 @@ def waving_records(labeler: Labeler, waving: list[WavingVideo], wc: WavingEvalCo
             tse, rot = pair_errors(T_fit, T_gt, frame_pose(v, wc.frame, wc.object, p.t))
             rec = {"video": v.name, "object": wv.object_name, "t": p.t, "trans_sq_mm2": tse, "rot_fro": rot,
                    "fit_ok": T_fit is not None, "points": int(np.count_nonzero(lab.valid))}
-            if v.depth_clean is not None:
-                rec.update(field_errors(lab, oracle.label(wv.video, p.t, p.t2, p.mask, None, obj=wc.object)))
+            if p.truth is not None:
+                rec.update(field_errors(lab, p.truth))
             records.append(rec)
     return records, kept
 

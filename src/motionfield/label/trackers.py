@@ -170,7 +170,7 @@ def _gray(rgb: np.ndarray) -> np.ndarray:
     return cv2.cvtColor(np.ascontiguousarray(rgb), cv2.COLOR_RGB2GRAY)
 
 
-_REMAP_ROWS = 16384
+_REMAP_ROWS = 16384  # points per cv2.remap call (its maps must have < SHRT_MAX rows)
 
 
 def patch_error(rgb0: np.ndarray, rgb1: np.ndarray, points0: np.ndarray, points1: np.ndarray,
@@ -184,12 +184,12 @@ def patch_error(rgb0: np.ndarray, rgb1: np.ndarray, points0: np.ndarray, points1
 
     def patches(rgb: np.ndarray, pts: np.ndarray) -> np.ndarray:
         g = _gray(rgb).astype(np.float32)
+        if len(pts) == 0:
+            return np.zeros((0, ou.size), np.float32)
         # cv2.remap takes maps of fewer than SHRT_MAX rows: dense tracks at 640x480 need several calls
-        return np.concatenate([
-            cv2.remap(g, (c[:, :1] + ou).astype(np.float32), (c[:, 1:] + ov).astype(np.float32),
-                      cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
-            for c in np.array_split(pts, max(1, -(-len(pts) // _REMAP_ROWS)))]) if len(pts) else np.zeros(
-                (0, ou.size), np.float32)
+        chunks = np.array_split(pts, -(-len(pts) // _REMAP_ROWS))
+        return np.concatenate([cv2.remap(g, (c[:, :1] + ou).astype(np.float32), (c[:, 1:] + ov).astype(np.float32),
+                                         cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE) for c in chunks])
 
     p0 = np.asarray(points0, np.float32).reshape(-1, 2)
     p1 = np.asarray(points1, np.float32).reshape(-1, 2)

@@ -103,11 +103,11 @@ def _write_outputs(ctx: StageContext, cfg: Any, pcfg: PolicyConfig, out: TrainOu
                    manifest: dict[str, Any], train_fs: FrameSet, val_fs: FrameSet, val_idx: np.ndarray) -> None:
     """``policy.pt`` + ``metrics.json`` into the model folder (atomically, as one folder); prediction picture."""
     model = out.ema.module
+    stride = int(manifest.get("stride", 1))
     meta = {"task": pcfg.task, "labeler": pcfg.labeler, "head": pcfg.head, "variant": pcfg.variant,
             "train_videos": list(train_fs.names), "val_videos": list(val_fs.names), "steps": out.steps,
             "labels_manifest": hashlib.sha256(json.dumps(manifest, sort_keys=True).encode()).hexdigest()[:16],
-            "parameters": num_parameters(model), "label_stride": int(manifest.get("stride", 1)),
-            "horizon_frames": int(manifest.get("stride", 1)) * pcfg.horizon}
+            "parameters": num_parameters(model), "label_stride": stride, "horizon_frames": stride * pcfg.horizon}
     ckpt = checkpoint_dict(model, model.state_dict(), to_dict(cfg), meta)
     with atomic_path(ctx.out(pcfg.model_dir()), is_dir=True) as tmp:
         tmp.mkdir(parents=True, exist_ok=True)

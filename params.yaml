@@ -667,6 +667,7 @@ eval_estimator:
       fraction: 0.005
       erode: 1
       dense: true
+    decomposition: true
   robustness:
     std_mm:
     - 0.0
@@ -718,6 +719,11 @@ policy:
   crop_min_px: 16
   intrinsics_map: full
   horizon: 5
+  output: field
+  rigid:
+    rotation_unit_deg: 2.0
+    twist_weight: 1.0
+    residual: false
   model:
     base_channels: 8
     channel_mults:

@@ -47,6 +47,7 @@ waving:
     fraction: 0.005
     erode: 1
     dense: true
+  decomposition: true       # + both methods with exact 2D tracks / in the object frame (waving.decomposition)
 robustness:
   std_mm:
   - 0.0

@@ -9,8 +9,9 @@ import pytest
 
 from motionfield import geometry as G
 from motionfield.evaluation.estimator_config import FitConfig
-from motionfield.evaluation.estimator_eval import direct_lift, fit_motion, noisy_video, pair_errors, reduction, \
-    run, summarize
+from motionfield.evaluation.estimator_eval import WavingPair, direct_lift, exact_tracks, fit_motion, noisy_video, \
+    pair_errors, reduction, run, summarize
+from motionfield.label.trackers import Tracks
 from motionfield.label.labelers import OracleLabeler, gt_object_motion
 from motionfield.simgen.shards import open_split
 from motionfield.stage import run_stage
@@ -60,6 +61,25 @@ def test_fit_recovers_the_true_motion_from_the_oracle_field():
     assert fit_motion(lab, v.K, FitConfig(), seed=0) is None
 
 
+def test_exact_tracks_end_where_the_simulator_moves_each_start_point():
+    v = plate_video(num_frames=3)
+    m = v.masks["object"][0]
+    truth = OracleLabeler().label(v, 0, 2, m, None, obj="object")
+    vs, us = np.nonzero(truth.valid)
+    p0 = np.stack([us, vs], 1).astype(np.float32)[::7]
+    p0 = np.concatenate([p0, [[0.0, 0.0]]]).astype(np.float32)           # a start point off the object
+    n = len(p0)
+    tracks = Tracks(points0=p0, points1=p0 + 5.0, valid=np.ones(n, bool), fb_error=np.zeros(n, np.float32),
+                    patch_error=np.zeros(n, np.float32))
+    ex = exact_tracks(WavingPair(0, 0, 2, m, tracks, truth), v.K)
+    T = gt_object_motion(v, "object", 0, 2)
+    P0 = G.unproject(p0[:-1].astype(np.float64), truth.field[0, p0[:-1, 1].astype(int), p0[:-1, 0].astype(int)], v.K)
+    np.testing.assert_allclose(ex.points1[:-1], G.project(G.transform_points(T, P0), v.K), atol=1e-3)
+    assert ex.valid[:-1].all() and not ex.valid[-1]
+    with pytest.raises(ValueError, match="clean depth"):
+        exact_tracks(WavingPair(0, 0, 2, m, tracks, None), v.K)
+
+
 def test_summaries_reductions_and_noise():
     rec = [{"object": o, "trans_sq_mm2": t, "rot_fro": r, "fit_ok": True, "points": 10}
            for o, t, r in (("a", 1.0, 0.1), ("a", 3.0, 0.3), ("b", 8.0, 0.2))]
@@ -96,6 +116,11 @@ def test_eval_estimator_stage_writes_metrics_plots_and_ablation(tmp_path):
         1 - w["estimator"]["translation_mse"] / w["direct"]["translation_mse"])
     assert metrics["waving.translation_mse_reduction"] == pytest.approx(w["translation_mse_reduction"])
     assert w["common"]["direct"]["pairs"] <= 8 and "translation_mse_reduction" in w["common"]
+    for part in ("exact_tracks", "object_frame", "exact_tracks_object_frame"):
+        d = w["decomposition"][part]
+        assert d["direct"]["translation_mse"] >= 0 and "translation_mse_reduction" in d
+    # the plate's exact tracks + the clean-ish synthetic depth: direct is near exact
+    assert w["decomposition"]["exact_tracks"]["direct"]["translation_mse"] <= w["direct"]["translation_mse"] + 1e-9
     assert w["estimator"]["field_epe_mm"] > 0 and w["direct"]["depth_err_mm"] >= 0
     assert res["synthetic"]["samples"]["count"] == 12
     assert res["synthetic"]["direct"]["motion_coverage"] < 1.0

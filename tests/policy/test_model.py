@@ -5,7 +5,7 @@ import torch
 from motionfield.config import load
 from motionfield.policy.config import AugmentConfig
 from motionfield.policy.data import FrameBatcher, Normalizer, build_frameset
-from motionfield.policy.model import HEADS, PolicyModel, decode_field, encode_field, masked_huber
+from motionfield.policy.model import HEADS, OUTPUTS, PolicyModel, decode_field, encode_field, masked_huber, rigid_field
 from tests.policy import fake
 
 
@@ -82,8 +82,8 @@ def test_masked_noise_switch(setup, masked, monkeypatch):
     pcfg, fs, norm, b = setup
     m = _model(pcfg, norm, head="diffusion", diffusion=replace(pcfg.diffusion, masked_noise=masked))
     seen = []
-    orig = m.head._denoise
-    monkeypatch.setattr(m.head, "_denoise", lambda enc, x_t, t: (seen.append((x_t, enc.mask)), orig(enc, x_t, t))[1])
+    orig = m.head._raw
+    monkeypatch.setattr(m.head, "_raw", lambda enc, x_t, t: (seen.append((x_t, enc.mask)), orig(enc, x_t, t))[1])
     batch = b.batch(np.arange(2))
     m.train()(batch, torch.Generator().manual_seed(0))
     m.eval().predict(batch, torch.Generator().manual_seed(0))
@@ -96,7 +96,103 @@ def test_epsilon_prediction_trains(setup):
     from dataclasses import replace
 
     pcfg, fs, norm, b = setup
-    m = _model(pcfg, norm, head="diffusion", diffusion=replace(pcfg.diffusion, prediction="epsilon")).train()
+    m = _model(pcfg, norm, head="diffusion", output="field",
+               diffusion=replace(pcfg.diffusion, prediction="epsilon")).train()
     terms = m(b.train_batch(0, 2, 0, 1, 0, AugmentConfig()), torch.Generator().manual_seed(0))
     assert torch.isfinite(terms["total"])
     assert torch.isfinite(m.eval().predict(b.batch(np.arange(2)), torch.Generator().manual_seed(0))).all()
+
+
+def test_output_names_match_the_registry():
+    from motionfield.policy.config import OUTPUT_NAMES
+
+    assert set(OUTPUTS.names()) == set(OUTPUT_NAMES)
+
+
+def test_rigid_field_is_the_se3_motion_about_the_centroid():
+    from scipy.spatial.transform import Rotation
+
+    from motionfield.estimator.motion_base import unproject_pixels
+
+    rng = np.random.default_rng(0)
+    h, w = 12, 16
+    K = torch.tensor([[[20.0, 0, 8], [0, 20.0, 6], [0, 0, 1]]], dtype=torch.float64)
+    z = torch.from_numpy(0.4 + 0.02 * rng.random((1, h, w)))
+    P = unproject_pixels(z, K)                                  # 1,3,h,w
+    mask = torch.zeros(1, 1, h, w, dtype=torch.float64)
+    mask[..., 2:10, 3:13] = 1.0
+    scale = 0.004
+    v, w_units = np.array([0.5, -1.0, 2.0]), np.array([0.3, -0.2, 0.6])
+    unit = np.deg2rad(2.0)
+    pts = P[0].reshape(3, -1).T.numpy()[mask[0, 0].reshape(-1).bool().numpy()]
+    c = pts.mean(0)
+    R = Rotation.from_rotvec(w_units * unit).as_matrix()
+    want = ((pts - c) @ R.T + c + v * scale) - pts             # metres
+    field = rigid_field(torch.tensor([[*v, *w_units]], dtype=torch.float64), P, mask, scale, unit)
+    got = field[0].reshape(3, -1).T.numpy()[mask[0, 0].reshape(-1).bool().numpy()] * scale
+    assert np.allclose(got, want, atol=1e-9)
+    assert (field[:, :, 0, 0] == 0).all()                      # off the mask
+
+
+def test_label_twist_recovers_the_twist_of_a_rigid_label(setup):
+    """The twist loss's target: Kabsch on a label made by a known twist gives that twist back."""
+    from dataclasses import replace
+
+    pcfg, fs, norm, b = setup
+    m = _model(pcfg, norm, head="gaussian", output="rigid")
+    batch = b.batch(np.arange(2))
+    enc = m.encode(batch)
+    out = m.head.output
+    depth = encode_field(batch.field, enc, norm)[:, :1]
+    twist = torch.tensor([[0.4, -0.3, 0.8, 1.5, -0.7, 2.0], [-1.0, 0.2, 0.1, -0.4, 0.9, 0.3]])
+    x0 = torch.cat([depth, rigid_field(twist, out._points(depth, enc), enc.mask, norm.motion_scale_m,
+                                       out.rotation_unit)], 1)
+    got, ok = out.label_twist(x0, enc, batch.mask_object, depth)
+    assert ok.all() and torch.allclose(got, twist, atol=1e-4)
+    # and the loss term is zero for a perfect prediction, positive otherwise
+    raw = {"depth": depth, "motion": torch.zeros_like(x0[:, 1:]), "twist": twist[:, :, None, None].expand(-1, -1, *depth.shape[2:])}
+    terms = {"total": torch.tensor(0.0)}
+    assert out.loss_terms(terms, raw, enc, x0, batch.mask_object)["twist"] < 1e-8
+    raw["twist"] = raw["twist"] + 0.5
+    assert out.loss_terms(terms, raw, enc, x0, batch.mask_object)["twist"] > 0.1
+
+
+@pytest.mark.parametrize("head", HEADS.names())
+def test_rigid_output_without_residual_predicts_a_rigid_field(setup, head):
+    from motionfield.geometry import kabsch, transform_points, unproject
+
+    pcfg, fs, norm, b = setup
+    m = _model(pcfg, norm, head=head, output="rigid").train()
+    assert not m.cfg.rigid.residual
+    terms = m(b.train_batch(0, 2, 0, 1, 0, AugmentConfig()), torch.Generator().manual_seed(0))
+    terms["total"].backward()
+    assert "twist" in terms and terms["twist"] > 0                          # the twist is supervised
+    assert m.head.unet.head_out["twist"].weight.grad.abs().sum() > 0          # the votes are trained
+    batch = b.batch(np.arange(2))
+    field = m.eval().predict(batch, torch.Generator().manual_seed(0)).double().numpy()
+    for i in range(2):
+        vs, us = np.nonzero(batch.mask_object[i].numpy())
+        P0 = unproject(np.stack([us, vs], 1).astype(np.float64), field[i, 0, vs, us], batch.K[i].numpy())
+        P1 = P0 + field[i, 1:, vs, us]
+        T = kabsch(P0, P1)
+        assert np.abs(transform_points(T, P0) - P1).max() < 1e-6                 # exactly one SE(3)
+        assert np.abs(P1 - P0).max() > 1e-6                                        # and not trivially zero
+
+
+def test_validation_rotation_error_is_the_angle_between_the_fitted_rotations():
+    from motionfield.estimator.motion_base import unproject_pixels
+    from motionfield.policy.train import rotation_errors
+
+    h, w = 10, 12
+    K = torch.tensor([[[30.0, 0, 6], [0, 30.0, 5], [0, 0, 1]]], dtype=torch.float64).expand(2, -1, -1)
+    z = 0.4 + 0.01 * torch.rand(2, h, w, generator=torch.Generator().manual_seed(0), dtype=torch.float64)
+    P = unproject_pixels(z, K)
+    mask = torch.ones(2, 1, h, w, dtype=torch.float64)
+    unit = float(np.deg2rad(1.0))
+    lab = torch.cat([z[:, None], rigid_field(torch.tensor([[1.0, 0, 0, 0, 0, 3.0]] * 2, dtype=torch.float64), P,
+                                             mask, 1.0, unit)], 1)
+    pred = torch.cat([z[:, None], rigid_field(torch.tensor([[0.0, 1, 0, 0, 0, 5.0], [1.0, 0, 0, 0, 0, 3.0]],
+                                                           dtype=torch.float64), P, mask, 1.0, unit)], 1)
+    err, label_rot = rotation_errors(pred, lab, mask[:, 0].bool(), K)
+    assert torch.allclose(label_rot, torch.tensor([3.0, 3.0], dtype=torch.float64), atol=1e-6)
+    assert torch.allclose(err, torch.tensor([2.0, 0.0], dtype=torch.float64), atol=1e-6)

@@ -25,7 +25,7 @@ import torch
 MotionBase = Callable[..., torch.Tensor]
 
 
-def _unproject(z: torch.Tensor, K: torch.Tensor, du: torch.Tensor | None = None,
+def unproject_pixels(z: torch.Tensor, K: torch.Tensor, du: torch.Tensor | None = None,
                dv: torch.Tensor | None = None) -> torch.Tensor:
     """``B,3,H,W`` float64 camera points of every pixel (u + du, v + dv) at depth ``z`` (``B,H,W``, any unit)."""
     B, H, W = z.shape
@@ -50,8 +50,8 @@ def lifted_tracks(depth: torch.Tensor, flow: torch.Tensor, K: torch.Tensor, z_re
         valid.
     """
     zr = z_ref.to(torch.float64)[:, None, None]
-    X0 = _unproject(depth.to(torch.float64) / zr, K)
-    X1 = _unproject((depth.to(torch.float64) + flow[:, 2].to(torch.float64)) / zr, K, flow[:, 0], flow[:, 1])
+    X0 = unproject_pixels(depth.to(torch.float64) / zr, K)
+    X1 = unproject_pixels((depth.to(torch.float64) + flow[:, 2].to(torch.float64)) / zr, K, flow[:, 0], flow[:, 1])
     return X0, X1 - X0
 
 
@@ -60,7 +60,7 @@ def _field_points(depth: torch.Tensor, K: torch.Tensor, z_ref: torch.Tensor) -> 
     B = depth.shape[0]
     zr = z_ref.to(torch.float64)[:, None, None]
     zf = torch.where(depth > 0, depth.to(torch.float64) / zr, torch.ones_like(depth, dtype=torch.float64))
-    return _unproject(zf, K).reshape(B, 3, -1).transpose(1, 2)
+    return unproject_pixels(zf, K).reshape(B, 3, -1).transpose(1, 2)
 
 
 def _cauchy_weights(w0: torch.Tensor, r: torch.Tensor, cauchy_c: float, min_scale: float) -> torch.Tensor:

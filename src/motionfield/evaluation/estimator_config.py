@@ -73,6 +73,9 @@ class WavingEvalConfig:
             is used when the videos carry no pose of that name.
         min_mask_pixels: pairs whose object mask is smaller are skipped.
         tracker, sampling: the point tracker and where it tracks (the same tracks feed every method).
+        decomposition: also score both methods with the simulator's exact 2D tracks (same start points: the
+            tracker's share of the error) and in the object's own frame (no rotation error x lever arm to the
+            gripper), each alone and together (``waving.decomposition``; needs videos with clean depth).
     """
 
     enabled: bool = True
@@ -85,6 +88,7 @@ class WavingEvalConfig:
     min_mask_pixels: int = 20
     tracker: TrackerConfig = field(default_factory=TrackerConfig)
     sampling: SamplingConfig = field(default_factory=lambda: SamplingConfig(dense=True))
+    decomposition: bool = True
 
     def __post_init__(self) -> None:
         p = "eval_estimator.waving"

@@ -26,8 +26,8 @@ from typing import Any, Callable, Sequence
 import numpy as np
 
 from motionfield.evaluation.estimator_config import EvalEstimatorConfig, FitConfig, WavingEvalConfig
-from motionfield.geometry import (GeometryError, conjugate, invert, pixel_grid, ransac_kabsch, rotation_error_fro,
-                                  unproject)
+from motionfield.geometry import (GeometryError, conjugate, invert, pixel_grid, project, ransac_kabsch,
+                                  rotation_error_fro, unproject)
 from motionfield.label.estimator_labeler import EstimatorLabeler
 from motionfield.label.labelers import DirectLabeler, Labeler, MotionFieldLabel, OracleLabeler, gt_object_motion
 from motionfield.label.pipeline import frame_pairs, label_pairs
@@ -168,6 +168,24 @@ def load_waving(root: Path, wc: WavingEvalConfig, tracker: Tracker, seed: int,
     return out
 
 
+def exact_tracks(pair: WavingPair, K: np.ndarray) -> Tracks:
+    """The pair's tracks with their frame-t2 ends where the simulator's field takes each start point (the
+    tracker's error removed; the same start points; valid where the simulator's field is). Needs ``pair.truth``."""
+    if pair.truth is None:
+        raise ValueError(f"waving pair (video {pair.video}, t={pair.t}): exact tracks need the simulator's field "
+                         "(a video with clean depth)")
+    tr, gt = pair.tracks, pair.truth
+    h, w = gt.valid.shape
+    u = np.clip(np.rint(tr.points0[:, 0]).astype(np.int64), 0, w - 1)
+    v = np.clip(np.rint(tr.points0[:, 1]).astype(np.int64), 0, h - 1)
+    ok = gt.valid[v, u] & (gt.field[0, v, u] > 0)
+    u, v = u[ok], v[ok]
+    P0 = unproject(tr.points0[ok].astype(np.float64), gt.field[0, v, u].astype(np.float64), K)
+    points1 = tr.points1.copy()
+    points1[ok] = project(P0 + gt.field[1:, v, u].T.astype(np.float64), K)
+    return dataclasses.replace(tr, points1=points1, valid=ok)
+
+
 def frame_pose(video: Video, frame: str, obj: str, t: int) -> np.ndarray:
     """``T_cf`` (4,4): pose in the camera frame of the frame errors are expressed in at time t."""
     name = frame if frame in video.poses else obj
@@ -283,6 +301,28 @@ def common_pairs(records: dict[str, list[dict[str, Any]]]) -> dict[str, Any]:
     return out
 
 
+def error_decomposition(labelers: dict[str, Labeler], waving: list[WavingVideo], wc: WavingEvalConfig,
+                        fc: FitConfig, seed: int) -> dict[str, Any]:
+    """Where the SE(3) errors come from: both methods with the simulator's exact tracks (:func:`exact_tracks`),
+    in the object's own frame, and both together; headline figures and the reduction of each."""
+    exact = [dataclasses.replace(wv, pairs=[dataclasses.replace(p, tracks=exact_tracks(p, wv.video.K))
+                                            for p in wv.pairs]) for wv in waving]
+    in_object = dataclasses.replace(wc, frame=wc.object)
+    keys = ("translation_mse", "translation_mse_median", "rotation_fro", "field_epe_mm")
+    out: dict[str, Any] = {}
+    for name, W, c in (("exact_tracks", exact, wc), ("object_frame", waving, in_object),
+                       ("exact_tracks_object_frame", exact, in_object)):
+        row: dict[str, Any] = {}
+        for m in METHODS:
+            s = summarize(waving_records(labelers[m], W, c, fc, seed)[0])
+            row[m] = {k: s[k] for k in keys if k in s}
+        row["translation_mse_reduction"] = reduction(row["estimator"]["translation_mse"],
+                                                     row["direct"]["translation_mse"])
+        row["rotation_fro_reduction"] = reduction(row["estimator"]["rotation_fro"], row["direct"]["rotation_fro"])
+        out[name] = row
+    return out
+
+
 def reduction(est: float, direct: float) -> float:
     """``1 - est / direct`` (the fraction of the direct method's error the estimator removes)."""
     return float(1.0 - est / direct) if direct > 0 else float("nan")
@@ -335,6 +375,11 @@ def run(cfg: Any, ctx: Any) -> dict[str, float]:
         w["translation_mse_median_reduction"] = reduction(w["estimator"]["translation_mse_median"],
                                                           w["direct"]["translation_mse_median"])
         w["rotation_fro_reduction"] = reduction(w["estimator"]["rotation_fro"], w["direct"]["rotation_fro"])
+        if ec.waving.decomposition:
+            if any(p.truth is None for wv in waving for p in wv.pairs):
+                raise ValueError(f"{ec.waving_dir}: eval_estimator.waving.decomposition needs the simulator's field "
+                                 "(videos with clean depth); set it to false for videos without")
+            w["decomposition"] = error_decomposition(labelers, waving, ec.waving, ec.fit, seed)
         result["robustness"] = robustness_curve(labelers, waving, ec, seed, result["waving"], ctx.progress)
     result["ablation"] = ablation(ec, ctx, seed, test, waving)
     result["wall_s"] = time.perf_counter() - t0

@@ -28,6 +28,8 @@ PREDICTION_TYPES: tuple[str, ...] = ("sample", "epsilon")
 BETA_SCHEDULES: tuple[str, ...] = ("linear", "scaled_linear", "squaredcos_cap_v2")
 TIMESTEP_SPACINGS: tuple[str, ...] = ("leading", "trailing", "linspace")
 LR_SCHEDULES: tuple[str, ...] = ("cosine", "constant")
+#: How the head's output becomes the motion field (``motionfield.policy.model.OUTPUTS``; a test keeps them equal).
+OUTPUT_NAMES: tuple[str, ...] = ("field", "rigid")
 
 
 def _prob(key: str, p: float) -> None:
@@ -177,6 +179,33 @@ class OptimConfig(AdamWConfig):
 
 
 @dataclass
+class RigidConfig:
+    """The rigid output (``policy.output=rigid``): one twist ``[v, w]`` per object instead of a free field.
+
+    Why: the per-pixel field loss barely sees rotation (5 deg about a 2 cm radius moves a pixel by under 2 mm, a
+    fraction of a 10-30 mm field error), so a free field carries several degrees of rotation noise per prediction
+    that the RANSAC + Kabsch fit turns into actions, and the closed loop accumulates it past the tasks' tilt
+    tolerances. The rigid output makes the field exactly one SE(3) (plus an optional residual) and supervises
+    its twist directly with the twist Kabsch fits to the label.
+
+    Attributes:
+        rotation_unit_deg: the rotation of one normalised unit of ``w`` (the scale of the labels' rotation per
+            prediction; translation uses the motion unit).
+        twist_weight: weight of the masked-Huber loss on the twist (normalised units) against the label's twist,
+            added to the field loss (0 = field loss only).
+        residual: add the per-pixel motion head to the rigid field (non-rigid parts; false = exactly rigid).
+    """
+
+    rotation_unit_deg: float = 2.0
+    twist_weight: float = 1.0
+    residual: bool = False
+
+    def __post_init__(self) -> None:
+        check(self.rotation_unit_deg > 0, "policy.rigid.rotation_unit_deg", self.rotation_unit_deg, "must be > 0")
+        check(self.twist_weight >= 0, "policy.rigid.twist_weight", self.twist_weight, "must be >= 0")
+
+
+@dataclass
 class TrainConfig:
     """Training loop and validation.
 
@@ -241,6 +270,12 @@ class PolicyConfig:
             speed). A demonstration stands still for a few frames at every via point of its path; one-frame
             labels are ~0 there, so a policy of the current state stalls the robot where the human paused.
             Labels farther ahead keep a direction there and average out the per-step noise of the labels.
+        output: how the U-Net's output becomes the motion (``policy.model.OUTPUTS``): ``field`` = it predicts
+            every pixel's motion (the paper); ``rigid`` = it predicts, at every object pixel, a vote for one SE(3)
+            twist of the object about its centroid; the masked mean of the votes, evaluated at every pixel's
+            predicted 3D point, is the motion field (see :class:`RigidConfig`). Needs
+            ``diffusion.prediction=sample`` (x0).
+        rigid: settings of ``output=rigid``.
     """
 
     task: str = "rotate"
@@ -261,6 +296,8 @@ class PolicyConfig:
     crop_min_px: int = 16
     intrinsics_map: str = "full"
     horizon: int = 5
+    output: str = "field"
+    rigid: RigidConfig = field(default_factory=lambda: RigidConfig())
     model: UNetConfig = field(default_factory=lambda: UNetConfig(base_channels=8, channel_mults=[1, 2, 4, 8, 8]))
     diffusion: DiffusionConfig = field(default_factory=DiffusionConfig)
     augment: AugmentConfig = field(default_factory=AugmentConfig)
@@ -282,6 +319,9 @@ class PolicyConfig:
         check(self.intrinsics_map in INTRINSICS_VARIANTS, "policy.intrinsics_map", self.intrinsics_map,
               f"must be one of {list(INTRINSICS_VARIANTS)}")
         check(self.horizon >= 1, "policy.horizon", self.horizon, "must be >= 1 (label spans composed)")
+        check(self.output in OUTPUT_NAMES, "policy.output", self.output, f"must be one of {list(OUTPUT_NAMES)}")
+        check(self.output != "rigid" or self.head != "diffusion" or self.diffusion.prediction == "sample",
+              "policy.output", self.output, "rigid needs policy.diffusion.prediction=sample (the head outputs x0)")
         self.model.validate("policy.model")
         m = self.model.multiple
         check(self.height >= m and self.width >= m and self.height % m == 0 and self.width % m == 0,

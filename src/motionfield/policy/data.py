@@ -394,8 +394,8 @@ class Batch:
     """Model-ready tensors of B frames (policy resolution h,w).
 
     rgb: B,3,h,w float in [0,1]. depth: B,h,w m. mask_object, mask_target: B,h,w bool (possibly augmented).
-    imap: B,C,h,w intrinsics map. field: B,4,h,w label m (None at inference). loss_mask: B,h,w bool = label
-    validity on the (augmented) object mask (None at inference).
+    imap: B,C,h,w intrinsics map. K: B,3,3 float64 intrinsics of the view. field: B,4,h,w label m (None at
+    inference). loss_mask: B,h,w bool = label validity on the (augmented) object mask (None at inference).
     """
 
     rgb: torch.Tensor
@@ -403,6 +403,7 @@ class Batch:
     mask_object: torch.Tensor
     mask_target: torch.Tensor
     imap: torch.Tensor
+    K: torch.Tensor
     field: torch.Tensor | None = None
     loss_mask: torch.Tensor | None = None
 
@@ -415,8 +416,9 @@ class Batch:
 
 
 def make_batch(rgb: np.ndarray, depth: np.ndarray, mask_object: np.ndarray, mask_target: np.ndarray,
-               imap: np.ndarray, field: np.ndarray | None = None, valid: np.ndarray | None = None) -> Batch:
-    """Numpy frames (B,h,w,3 uint8 / B,h,w / B,C,h,w / B,4,h,w) -> :class:`Batch`."""
+               imap: np.ndarray, K: np.ndarray, field: np.ndarray | None = None,
+               valid: np.ndarray | None = None) -> Batch:
+    """Numpy frames (B,h,w,3 uint8 / B,h,w / B,C,h,w / B,3,3 / B,4,h,w) -> :class:`Batch`."""
     t = torch.from_numpy
     mo = t(np.ascontiguousarray(mask_object, dtype=bool))
     return Batch(
@@ -425,6 +427,7 @@ def make_batch(rgb: np.ndarray, depth: np.ndarray, mask_object: np.ndarray, mask
         mask_object=mo,
         mask_target=t(np.ascontiguousarray(mask_target, dtype=bool)),
         imap=t(np.ascontiguousarray(imap, dtype=np.float32)),
+        K=t(np.ascontiguousarray(np.reshape(K, (-1, 3, 3)), dtype=np.float64)),
         field=None if field is None else t(np.ascontiguousarray(field, dtype=np.float32)),
         loss_mask=None if valid is None else t(np.ascontiguousarray(valid, dtype=bool)) & mo,
     )
@@ -448,7 +451,7 @@ class FrameBatcher:
             for j, rng in enumerate(rngs):
                 rgb[j], mo[j], mt[j] = augment_frame(rgb[j], mo[j], mt[j], rng, augment)
         imap = intrinsics_channels(fs.K[idx], fs.hw, self.variant, self.f_ref)
-        return make_batch(rgb, fs.depth[idx], mo, mt, imap, fs.field[idx], fs.valid[idx])
+        return make_batch(rgb, fs.depth[idx], mo, mt, imap, fs.K[idx], fs.field[idx], fs.valid[idx])
 
     def train_batch(self, step: int, batch_size: int, rank: int, world: int, seed: int,
                     augment: AugmentConfig) -> Batch:

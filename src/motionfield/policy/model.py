@@ -16,6 +16,14 @@ Heads (registry ``HEADS``):
   conditioned on t; with ``masked_noise`` the noise (and every reverse-step sample) is zero off the object mask.
   ``prediction = sample``: the U-Net outputs x0 and the same masked Huber loss applies (paper Eq. L_pi);
   ``epsilon``: it outputs the noise, loss = masked Huber on the noise.
+
+Outputs (registry ``OUTPUTS``, ``policy.output``): how the U-Net's heads become x0.
+- ``field``: the depth and motion heads are x0 (the paper).
+- ``rigid``: a third head votes, at every object pixel, for one twist ``[v, w]`` of the object (v: translation
+  of its centroid in motion units, w: rotation vector in ``policy.rigid.rotation_unit_deg``); the masked mean of
+  the votes, applied about the object's centroid to every pixel's predicted 3D point, is the motion (plus the
+  motion head as a per-pixel residual with ``policy.rigid.residual``). The twist is also supervised directly:
+  masked Huber against the twist a weighted Kabsch fits to the label (``policy.rigid.twist_weight``).
 """
 from __future__ import annotations
 
@@ -24,13 +32,13 @@ import torch
 from torch import nn
 from torch.nn import functional as F
 
+from motionfield.estimator.motion_base import unproject_pixels
 from motionfield.estimator.unet import UNet
 from motionfield.geometry import INTRINSICS_MAP_CHANNELS
 from motionfield.label.registry import Registry
 from motionfield.policy.config import PolicyConfig
 from motionfield.policy.data import Batch, Normalizer
 
-HEAD_OUTPUTS = {"depth": 1, "motion": 3}
 FIELD_CHANNELS = 4
 OBS_BASE_CHANNELS = 8  # rgb 3, rel depth, depth flag, object mask, target mask, abs depth
 
@@ -44,11 +52,12 @@ class Encoded:
     """Network input of a batch and what (de)normalising the field needs.
 
     x: B,C,h,w observation channels. z_ref: B median object depth (m). base: B,1,h,w relative input depth
-    (0 where not measured). mask: B,1,h,w float object mask (where the field lives).
+    (0 where not measured). mask: B,1,h,w float object mask (where the field lives). K: B,3,3 of the view.
     """
 
-    def __init__(self, x: torch.Tensor, z_ref: torch.Tensor, base: torch.Tensor, mask: torch.Tensor):
-        self.x, self.z_ref, self.base, self.mask = x, z_ref, base, mask
+    def __init__(self, x: torch.Tensor, z_ref: torch.Tensor, base: torch.Tensor, mask: torch.Tensor,
+                 K: torch.Tensor):
+        self.x, self.z_ref, self.base, self.mask, self.K = x, z_ref, base, mask, K
 
 
 def encode_obs(b: Batch, norm: Normalizer, clip: float) -> Encoded:
@@ -71,7 +80,7 @@ def encode_obs(b: Batch, norm: Normalizer, clip: float) -> Encoded:
                    mt[:, None].float(), absd[:, None, None, None].expand(-1, 1, *b.depth.shape[1:]),
                    b.imap.to(b.rgb.dtype)], dim=1)
     base = torch.where(mo & measured, rel, torch.zeros_like(rel))[:, None]
-    return Encoded(x=x, z_ref=z_ref, base=base, mask=mo[:, None].float())
+    return Encoded(x=x, z_ref=z_ref, base=base, mask=mo[:, None].float(), K=b.K)
 
 
 def encode_field(field: torch.Tensor, enc: Encoded, norm: Normalizer) -> torch.Tensor:
@@ -102,17 +111,151 @@ def masked_huber(pred: torch.Tensor, target: torch.Tensor, mask: torch.Tensor, a
     return {"depth": depth, "motion": motion, "total": depth + alpha * motion}
 
 
-def _stack_outputs(out: dict[str, torch.Tensor]) -> torch.Tensor:
-    return torch.cat([out["depth"], out["motion"]], dim=1).float()
+# ----------------------------------------------------------------------------------------------- outputs
+def _masked_mean(x: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
+    """Mean of ``x`` (B,C,h,w) over ``mask`` (B,1,h,w) -> B,C (0 for an empty mask)."""
+    return (x * mask).sum(dim=(2, 3)) / mask.sum(dim=(2, 3)).clamp_min(1.0)
+
+
+def _hat(w: torch.Tensor) -> torch.Tensor:
+    """Skew matrices B,3,3 of rotation vectors B,3."""
+    z = torch.zeros_like(w[:, 0])
+    return torch.stack([torch.stack([z, -w[:, 2], w[:, 1]], -1), torch.stack([w[:, 2], z, -w[:, 0]], -1),
+                        torch.stack([-w[:, 1], w[:, 0], z], -1)], 1)
+
+
+def rigid_field(twist: torch.Tensor, points: torch.Tensor, mask: torch.Tensor, motion_scale: float,
+                rotation_unit: float) -> torch.Tensor:
+    """The motion (B,3,h,w, motion units) of every point under one SE(3) per object.
+
+    Args:
+        twist: B,6 ``[v, w]``: v the translation of the object's centroid in motion units, w the rotation vector
+            in units of ``rotation_unit`` radians. points: B,3,h,w camera points (m). mask: B,1,h,w object mask.
+        motion_scale: metres per motion unit.
+    Returns ``((R - I)(P - c) + v) / motion_scale``, R = exp(hat(w)), c the masked centroid; 0 off the mask.
+    """
+    dt = torch.float64
+    P, m = points.to(dt), mask.to(dt)
+    c = _masked_mean(P, m)[:, :, None, None]
+    R = torch.linalg.matrix_exp(_hat(twist[:, 3:].to(dt) * rotation_unit)) - torch.eye(3, dtype=dt,
+                                                                                        device=twist.device)
+    motion = torch.einsum("bij,bjhw->bihw", R, P - c) / motion_scale + twist[:, :3].to(dt)[:, :, None, None]
+    return (motion * m).to(twist.dtype)
+
+
+def rotation_log(R: torch.Tensor) -> torch.Tensor:
+    """Rotation vectors B,3 (rad) of rotation matrices B,3,3 (angles below pi)."""
+    cos = ((R.diagonal(dim1=1, dim2=2).sum(-1) - 1.0) / 2.0).clamp(-1.0, 1.0)
+    theta = torch.arccos(cos)
+    k = torch.where(theta < 1e-6, 0.5 + theta ** 2 / 12.0, theta / (2.0 * torch.sin(theta).clamp_min(1e-12)))
+    return k[:, None] * torch.stack([R[:, 2, 1] - R[:, 1, 2], R[:, 0, 2] - R[:, 2, 0], R[:, 1, 0] - R[:, 0, 1]], -1)
+
+
+def weighted_kabsch(P: torch.Tensor, Q: torch.Tensor, w: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    """Batched weighted Kabsch: (R B,3,3, t B,3) minimising sum w |R P + t - Q|^2. P, Q: B,N,3; w: B,N >= 0."""
+    ws = w.sum(1, keepdim=True).clamp_min(1e-12)
+    cp, cq = (w[..., None] * P).sum(1) / ws, (w[..., None] * Q).sum(1) / ws
+    H = torch.einsum("bn,bni,bnj->bij", w, P - cp[:, None], Q - cq[:, None])
+    U, _, Vh = torch.linalg.svd(H)
+    d = torch.sign(torch.linalg.det(Vh.transpose(1, 2) @ U.transpose(1, 2)))
+    D = torch.diag_embed(torch.stack([torch.ones_like(d), torch.ones_like(d), d], -1))
+    R = Vh.transpose(1, 2) @ D @ U.transpose(1, 2)
+    return R, cq - (R @ cp[..., None])[..., 0]
+
+
+class FieldOutput(ABC):
+    """Turns the U-Net's named outputs into x0 (B,4,h,w normalised, see ``encode_field``)."""
+
+    def __init__(self, cfg: PolicyConfig, norm: Normalizer):
+        self.cfg, self.norm = cfg, norm
+
+    @property
+    def heads(self) -> dict[str, int]:
+        """The U-Net heads this output needs (name -> channels)."""
+        return {"depth": 1, "motion": 3}
+
+    @abstractmethod
+    def __call__(self, raw: dict[str, torch.Tensor], enc: Encoded) -> torch.Tensor:
+        """x0 (B,4,h,w) float32 of the U-Net's outputs ``raw``."""
+
+    def loss_terms(self, terms: dict[str, torch.Tensor], raw: dict[str, torch.Tensor], enc: Encoded,
+                   x0: torch.Tensor, loss_mask: torch.Tensor) -> dict[str, torch.Tensor]:
+        """The field loss ``terms`` plus this output's own terms (added to ``total``) for label x0."""
+        return terms
+
+
+OUTPUTS: Registry[FieldOutput] = Registry("policy output")
+
+
+@OUTPUTS.register("field")
+class DenseOutput(FieldOutput):
+    """The depth and motion heads are x0 (the paper)."""
+
+    def __call__(self, raw, enc):
+        return torch.cat([raw["depth"], raw["motion"]], dim=1).float()
+
+
+@OUTPUTS.register("rigid")
+class RigidOutput(FieldOutput):
+    """Motion = the rigid field of the pooled twist votes at the predicted points (+ the per-pixel residual);
+    trained with the field loss plus a twist loss against the twist Kabsch fits to the label."""
+
+    def __init__(self, cfg: PolicyConfig, norm: Normalizer):
+        super().__init__(cfg, norm)
+        self.rotation_unit = float(torch.deg2rad(torch.tensor(cfg.rigid.rotation_unit_deg)))
+
+    @property
+    def heads(self) -> dict[str, int]:
+        return {"depth": 1, "motion": 3, "twist": 6}
+
+    def _points(self, depth_x0: torch.Tensor, enc: Encoded) -> torch.Tensor:
+        """B,3,h,w camera points (m, float64) at the x0 depth channel (z_ref off the mask); not differentiated."""
+        with torch.no_grad():
+            zr = enc.z_ref[:, None, None, None]
+            z = torch.where(enc.mask > 0, zr + (depth_x0.float() + enc.base) * self.norm.depth_scale_m, zr)[:, 0]
+            return unproject_pixels(z, enc.K)
+
+    def __call__(self, raw, enc):
+        depth = raw["depth"].float()
+        twist = _masked_mean(raw["twist"].float(), enc.mask)
+        motion = rigid_field(twist, self._points(depth, enc), enc.mask, self.norm.motion_scale_m, self.rotation_unit)
+        if self.cfg.rigid.residual:
+            motion = motion + raw["motion"].float()
+        return torch.cat([depth, motion], dim=1)
+
+    def label_twist(self, x0: torch.Tensor, enc: Encoded, loss_mask: torch.Tensor, depth_x0: torch.Tensor
+                    ) -> tuple[torch.Tensor, torch.Tensor]:
+        """The twist (B,6, normalised as the votes) of the label x0 about the prediction's centroid, and which
+        samples have one (B bool: at least 3 labeled pixels)."""
+        with torch.no_grad():
+            B = x0.shape[0]
+            P0 = self._points(x0[:, :1], enc).reshape(B, 3, -1).transpose(1, 2)
+            M = (x0[:, 1:].double() * self.norm.motion_scale_m).reshape(B, 3, -1).transpose(1, 2)
+            w = loss_mask.reshape(B, -1).double()
+            R, t = weighted_kabsch(P0, P0 + M, w)
+            c = _masked_mean(self._points(depth_x0, enc), enc.mask.double())
+            v = (R @ c[..., None])[..., 0] + t - c
+            twist = torch.cat([v / self.norm.motion_scale_m, rotation_log(R) / self.rotation_unit], 1)
+            return twist.float(), w.sum(1) >= 3
+
+    def loss_terms(self, terms, raw, enc, x0, loss_mask):
+        if self.cfg.rigid.twist_weight == 0:
+            return terms
+        pred = _masked_mean(raw["twist"].float(), enc.mask)
+        target, ok = self.label_twist(x0, enc, loss_mask, raw["depth"])
+        h = F.huber_loss(pred, target, reduction="none", delta=self.cfg.loss.huber_delta).sum(1)
+        twist = (h * ok).sum() / ok.sum().clamp_min(1)
+        return {**terms, "twist": twist, "total": terms["total"] + self.cfg.rigid.twist_weight * twist}
 
 
 # ------------------------------------------------------------------------------------------------- heads
 class PolicyHead(nn.Module, ABC):
     """A way to turn the observation channels into the normalised field x0."""
 
-    def __init__(self, cfg: PolicyConfig, in_channels: int):
+    def __init__(self, cfg: PolicyConfig, in_channels: int, output: FieldOutput):
         super().__init__()
         self.cfg = cfg
+        self.output = output
 
     @abstractmethod
     def loss(self, enc: Encoded, x0: torch.Tensor, loss_mask: torch.Tensor,
@@ -131,16 +274,17 @@ HEADS: Registry[PolicyHead] = Registry("policy head")
 class GaussianHead(PolicyHead):
     """Direct regression of x0 (the mean of a fixed-variance Gaussian)."""
 
-    def __init__(self, cfg: PolicyConfig, in_channels: int):
-        super().__init__(cfg, in_channels)
-        self.unet = UNet(in_channels, HEAD_OUTPUTS, cfg.model)
+    def __init__(self, cfg: PolicyConfig, in_channels: int, output: FieldOutput):
+        super().__init__(cfg, in_channels, output)
+        self.unet = UNet(in_channels, output.heads, cfg.model)
 
     def loss(self, enc, x0, loss_mask, generator):
-        pred = _stack_outputs(self.unet(enc.x))
-        return masked_huber(pred, x0, loss_mask, self.cfg.loss.alpha, self.cfg.loss.huber_delta)
+        raw = self.unet(enc.x)
+        terms = masked_huber(self.output(raw, enc), x0, loss_mask, self.cfg.loss.alpha, self.cfg.loss.huber_delta)
+        return self.output.loss_terms(terms, raw, enc, x0, loss_mask)
 
     def sample(self, enc, generator):
-        return _stack_outputs(self.unet(enc.x)) * enc.mask
+        return self.output(self.unet(enc.x), enc) * enc.mask
 
 
 def _randn(shape: tuple[int, ...], generator: torch.Generator | None, device: torch.device) -> torch.Tensor:
@@ -153,12 +297,12 @@ def _randn(shape: tuple[int, ...], generator: torch.Generator | None, device: to
 class DiffusionHead(PolicyHead):
     """DDIM over x0, conditioned on the observation (concatenated) and the timestep (U-Net time embedding)."""
 
-    def __init__(self, cfg: PolicyConfig, in_channels: int):
-        super().__init__(cfg, in_channels)
+    def __init__(self, cfg: PolicyConfig, in_channels: int, output: FieldOutput):
+        super().__init__(cfg, in_channels, output)
         from diffusers import DDIMScheduler
 
         d = cfg.diffusion
-        self.unet = UNet(in_channels + FIELD_CHANNELS, HEAD_OUTPUTS, cfg.model, time_embedding=True)
+        self.unet = UNet(in_channels + FIELD_CHANNELS, output.heads, cfg.model, time_embedding=True)
         self.scheduler = DDIMScheduler(num_train_timesteps=d.train_steps, beta_schedule=d.beta_schedule,
                                        clip_sample=d.clip_sample, prediction_type=d.prediction,
                                        timestep_spacing=d.timestep_spacing, set_alpha_to_one=True)
@@ -167,8 +311,11 @@ class DiffusionHead(PolicyHead):
     def _noise_mask(self, enc: Encoded) -> torch.Tensor:
         return enc.mask if self.cfg.diffusion.masked_noise else torch.ones_like(enc.mask)
 
+    def _raw(self, enc: Encoded, x_t: torch.Tensor, t: torch.Tensor) -> dict[str, torch.Tensor]:
+        return self.unet(torch.cat([enc.x, x_t.to(enc.x.dtype)], dim=1), t)
+
     def _denoise(self, enc: Encoded, x_t: torch.Tensor, t: torch.Tensor) -> torch.Tensor:
-        return _stack_outputs(self.unet(torch.cat([enc.x, x_t.to(enc.x.dtype)], dim=1), t))
+        return self.output(self._raw(enc, x_t, t), enc)
 
     def loss(self, enc, x0, loss_mask, generator):
         B = x0.shape[0]
@@ -179,9 +326,11 @@ class DiffusionHead(PolicyHead):
         eps = _randn(tuple(x0.shape), generator, dev) * m
         a = self.alphas_cumprod.to(dev)[t][:, None, None, None]
         x_t = (a.sqrt() * x0 + (1.0 - a).sqrt() * eps) * m
-        out = self._denoise(enc, x_t, t)
-        target = x0 if self.cfg.diffusion.prediction == "sample" else eps
-        return masked_huber(out, target, loss_mask, self.cfg.loss.alpha, self.cfg.loss.huber_delta)
+        raw = self._raw(enc, x_t, t)
+        if self.cfg.diffusion.prediction == "epsilon":
+            return masked_huber(self.output(raw, enc), eps, loss_mask, self.cfg.loss.alpha, self.cfg.loss.huber_delta)
+        terms = masked_huber(self.output(raw, enc), x0, loss_mask, self.cfg.loss.alpha, self.cfg.loss.huber_delta)
+        return self.output.loss_terms(terms, raw, enc, x0, loss_mask)
 
     def sample(self, enc, generator):
         B, _, h, w = enc.x.shape
@@ -203,7 +352,7 @@ class PolicyModel(nn.Module):
     def __init__(self, cfg: PolicyConfig, norm: Normalizer):
         super().__init__()
         self.cfg, self.norm = cfg, norm
-        self.head = HEADS.get(cfg.head)(cfg, obs_channels(cfg))
+        self.head = HEADS.get(cfg.head)(cfg, obs_channels(cfg), OUTPUTS.get(cfg.output)(cfg, norm))
 
     @property
     def device(self) -> torch.device:

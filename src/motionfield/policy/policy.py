@@ -144,7 +144,8 @@ class Policy:
             raise PolicyInputError(f"object mask ({int(mask.sum())} px) vanishes in the policy's view "
                                    f"{self.hw} of box {box}")
         batch = make_batch(small["rgb"][None], small["depth"][None], small["mask_object"][None],
-                           small["mask_target"][None], self._imap(small["K"])).to(self.model.device)
+                           small["mask_target"][None], self._imap(small["K"]), small["K"][None]
+                           ).to(self.model.device)
         g = torch.Generator().manual_seed(int(seed))
         f = self.model.predict(batch, g)[0].float().cpu().numpy()
         return PolicyOutput(field=field_to_image(f, small["mask_object"], box, mask), mask=mask.copy())

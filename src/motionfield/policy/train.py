@@ -69,10 +69,11 @@ def validate(model: PolicyModel, batcher: FrameBatcher, indices: np.ndarray, bat
     predicted fields (N,4,h,w) m. Errors are over labeled object pixels, in millimetres:
     motion_epe (mean / median of |F_motion - label|), depth_mae, zero_motion_epe (predicting no motion).
     direction_cos: mean over frames whose label moves the object by more than ``MOVING_MM`` on average of the
-    cosine between the predicted and the labeled mean motion (what steers the closed loop)."""
+    cosine between the predicted and the labeled mean motion (what steers the closed loop); on the same frames
+    rotation_err_deg / label_rotation_deg: median of :func:`rotation_errors`."""
     was = model.training
     model.eval()
-    epe, dep, zero, preds, cos = [], [], [], [], []
+    epe, dep, zero, preds, cos, rot = [], [], [], [], [], []
     dev = model.device
     try:
         for i, s in enumerate(range(0, len(indices), batch_size)):
@@ -87,6 +88,7 @@ def validate(model: PolicyModel, batcher: FrameBatcher, indices: np.ndarray, bat
             mean_gt, mean_pr = (b.field[:, 1:] * mf).sum(dim=(2, 3)) / n, (pred[:, 1:] * mf).sum(dim=(2, 3)) / n
             moving = torch.linalg.vector_norm(mean_gt, dim=1) > MOVING_MM / 1000.0
             cos.append(torch.nn.functional.cosine_similarity(mean_pr, mean_gt, dim=1, eps=1e-9)[moving].cpu())
+            rot.append(rotation_errors(pred, b.field, m, b.K)[:, moving].cpu())
             preds.append(pred.cpu().numpy())
     finally:
         model.train(was)
@@ -97,8 +99,26 @@ def validate(model: PolicyModel, batcher: FrameBatcher, indices: np.ndarray, bat
                "val/epe_ratio_to_zero": float(e.mean() / z.mean().clamp_min(1e-9)), "val/frames": float(len(indices)),
                "val/moving_frames": float(c.numel())}
     if c.numel():
-        metrics["val/direction_cos"] = float(c.mean())
+        r = torch.cat(rot, dim=1).double()
+        metrics.update({"val/direction_cos": float(c.mean()), "val/rotation_err_deg": float(r[0].median()),
+                        "val/label_rotation_deg": float(r[1].median())})
     return metrics, np.concatenate(preds)
+
+
+def rotation_errors(pred: torch.Tensor, label: torch.Tensor, mask: torch.Tensor, K: torch.Tensor) -> torch.Tensor:
+    """(2,B) degrees: the angle between the rotations Kabsch fits to the predicted and the labeled motion of each
+    frame's labeled pixels (both at the label's depth), and the label's own rotation angle. The field loss barely
+    sees rotation; the closed loop executes it."""
+    from motionfield.estimator.motion_base import unproject_pixels
+    from motionfield.policy.model import rotation_log, weighted_kabsch
+
+    B = pred.shape[0]
+    P0 = unproject_pixels(label[:, 0].double(), K).reshape(B, 3, -1).transpose(1, 2)
+    w = mask.reshape(B, -1).double()
+    R_p, _ = weighted_kabsch(P0, P0 + pred[:, 1:].double().reshape(B, 3, -1).transpose(1, 2), w)
+    R_l, _ = weighted_kabsch(P0, P0 + label[:, 1:].double().reshape(B, 3, -1).transpose(1, 2), w)
+    angle = lambda R: torch.rad2deg(torch.linalg.vector_norm(rotation_log(R), dim=1))  # noqa: E731
+    return torch.stack([angle(R_p @ R_l.transpose(1, 2)), angle(R_l)])
 
 
 def _resume_state(step: int, model: PolicyModel, opt, sched, ema: EMA) -> dict[str, Any]:

@@ -16,10 +16,10 @@ pipeline:
   - direct
   policies:
   - labeler: estimator
-    head: diffusion
+    head: gaussian
     variant: full
   - labeler: direct
-    head: diffusion
+    head: gaussian
     variant: full
   methods:
   - ours
@@ -271,11 +271,11 @@ sim:
 demos:
   task: rotate
   num_demos:
-    rotate: 6
-    track: 6
-    push: 6
-    wrench: 6
-    insert: 6
+    rotate: 12
+    track: 12
+    push: 12
+    wrench: 12
+    insert: 12
   out_dir: data/demos
   max_retries: 10
   rgb_codec: mp4
@@ -719,9 +719,9 @@ policy:
   crop_min_px: 16
   intrinsics_map: full
   horizon: 5
-  output: field
+  output: rigid
   rigid:
-    rotation_unit_deg: 2.0
+    rotation_unit_deg: 0.5
     twist_weight: 1.0
     residual: false
   model:
@@ -794,16 +794,16 @@ evaluate:
   method: ours
   methods:
     ours:
-      label: Ours (estimator labels + diffusion)
+      label: Ours (estimator labels)
       source: checkpoint
       labeler: estimator
-      head: diffusion
+      head: gaussian
       variant: full
     direct:
-      label: General Flow (direct labels + diffusion)
+      label: General Flow (direct labels)
       source: checkpoint
       labeler: direct
-      head: diffusion
+      head: gaussian
       variant: full
     oracle:
       label: Oracle labels + diffusion
@@ -845,7 +845,7 @@ evaluate:
   policy_seed: 0
   torch_threads: 1
   control:
-    gain: 1.0
+    gain: 2.0
     smoothing: 0.0
     reference: measured
     max_points: 1500

@@ -2,11 +2,11 @@
 # demos.task. Videos: <out_dir>/<task>/<task>_<index>/ + manifest.json.
 task: rotate
 num_demos:
-  rotate: 6
-  track: 6
-  push: 6
-  wrench: 6
-  insert: 6
+  rotate: 12
+  track: 12
+  push: 12
+  wrench: 12
+  insert: 12
 out_dir: data/demos
 max_retries: 10
 rgb_codec: mp4

@@ -4,8 +4,10 @@
 task: rotate
 method: ours
 methods:
-  ours: {label: "Ours (estimator labels + diffusion)", source: checkpoint, labeler: estimator, head: diffusion, variant: full}
-  direct: {label: "General Flow (direct labels + diffusion)", source: checkpoint, labeler: direct, head: diffusion, variant: full}
+  # tiny: the Gaussian head (the diffusion head does not train in 600 CPU steps: val EPE above predicting no
+  # motion); the ablations and paper presets set ours / direct back to diffusion, as the paper
+  ours: {label: "Ours (estimator labels)", source: checkpoint, labeler: estimator, head: gaussian, variant: full}
+  direct: {label: "General Flow (direct labels)", source: checkpoint, labeler: direct, head: gaussian, variant: full}
   oracle: {label: "Oracle labels + diffusion", source: checkpoint, labeler: oracle, head: diffusion, variant: full}
   gaussian: {label: "w/o Diffusion (Gaussian head)", source: checkpoint, labeler: estimator, head: gaussian, variant: full}
   no_masked_noise: {label: "w/o Diff. Masking", source: checkpoint, labeler: estimator, head: diffusion, variant: no_masked_noise}
@@ -21,7 +23,8 @@ sim_overrides: []           # e.g. [distractors=3] or [appearance_seed=7]: the g
 policy_seed: 0
 torch_threads: 1            # 0 = run.num_threads; batch-1 inference is fastest on one thread on a small CPU
 control:
-  gain: 1.0                 # speed vs the demos: commanded motion per step = T_o ** (gain / policy horizon_frames)
+  gain: 2.0                 # speed vs the demos: commanded motion per step = T_o ** min(1, gain / policy horizon_frames)
+                            # (2: the policies under-predict magnitudes, closed-loop action gain ~0.4 at 1)
   smoothing: 0.0            # EMA of the commanded twist over steps (0 = off)
   reference: measured       # measured | commanded: what T_a is applied to
   max_points: 1500

@@ -19,3 +19,9 @@ pipeline:
     - {labeler: estimator, head: diffusion, variant: no_mask_aug}
   methods: [ours, direct, oracle, gaussian, no_masked_noise, no_mask_aug]
   imaps: [full, coords, inv_focal, none]
+evaluate:                 # the paper's heads: ours / direct with diffusion (tiny compares them with the Gaussian head)
+  methods:
+    ours: {label: "Ours (estimator labels + diffusion)", head: diffusion}
+    direct: {label: "General Flow (direct labels + diffusion)", head: diffusion}
+policy:
+  output: field           # the paper's whole-field head (the rigid output hurts the diffusion head at this budget)

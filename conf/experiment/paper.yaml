@@ -82,6 +82,11 @@ eval_estimator:
 evaluate:                 # paper Figure 6 right / Table 2 report rates over tens of trials per task
   episodes: 20
   max_steps_factor: 2.0
+  methods:                # the paper's heads (tiny: Gaussian)
+    ours: {label: "Ours (estimator labels + diffusion)", head: diffusion}
+    direct: {label: "General Flow (direct labels + diffusion)", head: diffusion}
+  control:
+    gain: 1.0             # the human's speed
   video:
     episodes: 3
 policy:                   # appendix A: 48 base channels, 4 down / 4 up, AdamW lr 1e-4, wd 0.01, batch 48, 1000 epochs
@@ -89,6 +94,7 @@ policy:                   # appendix A: 48 base channels, 4 down / 4 up, AdamW l
   width: 256
   view: full
   horizon: 10            # 1/3 s ahead at 30 fps (tiny: 5 frames at 15 fps)
+  output: field          # the paper's whole-field head (tiny: rigid twist votes)
   model:
     base_channels: 48
     channel_mults: [1, 2, 4, 8, 16]

@@ -68,6 +68,8 @@ evaluate:                 # seconds: one short episode per task x method
   episodes: 1
   max_steps_factor: 0.1
   min_steps: 4
+  methods:                # both heads in the loop: ours with diffusion (as the paper), gaussian
+    ours: {head: diffusion}
   video:
     episodes: 1
     upscale: 1

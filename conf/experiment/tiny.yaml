@@ -54,8 +54,8 @@ sim:                      # = conf/sim/default.yaml: 160x120 at 15 fps; demos ~3
     height: 120
   hand:
     speed: 1.25
-demos:                    # = conf/demos/default.yaml: 6 human demos per task
-  num_demos: {rotate: 6, track: 6, push: 6, wrench: 6, insert: 6}
+demos:                    # = conf/demos/default.yaml: 12 human demos per task
+  num_demos: {rotate: 12, track: 12, push: 12, wrench: 12, insert: 12}
 waving:                   # = conf/waving/default.yaml: 8 videos of 3 s
   num_videos: 8
   duration_s: 3.0

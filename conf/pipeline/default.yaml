@@ -5,7 +5,7 @@
 tasks: [rotate, track, push, wrench, insert]
 labelers: [estimator, direct]
 policies:                       # trainings per task (evaluate.methods name which one each method uses)
-  - {labeler: estimator, head: diffusion, variant: full}
-  - {labeler: direct, head: diffusion, variant: full}
+  - {labeler: estimator, head: gaussian, variant: full}     # tiny: Gaussian head (evaluate.methods.ours/direct)
+  - {labeler: direct, head: gaussian, variant: full}
 methods: [ours, direct]
 imaps: []                       # intrinsics-map ablation variants (train_estimator_ablation); none here

@@ -20,10 +20,10 @@ crop_margin: 0.15
 crop_min_px: 16
 intrinsics_map: full            # full | coords | inv_focal | none
 horizon: 5                      # predict the motion horizon x label.stride frames ahead (labels composed)
-output: field                   # field (every pixel's motion, the paper) | rigid (pooled SE(3) twist votes
+output: rigid                   # field (every pixel's motion, the paper) | rigid (pooled SE(3) twist votes
                                 # evaluated at the predicted points; our addition, see policy/config.py)
 rigid:
-  rotation_unit_deg: 2.0        # rotation of one normalised twist unit
+  rotation_unit_deg: 0.5        # rotation of one normalised twist unit
   twist_weight: 1.0             # + this x masked Huber of the twist against the twist fitted to the label
   residual: false               # add the per-pixel motion head (non-rigid parts)
 model:                          # estimator.unet.UNet (appendix A: 48 base channels, 5 levels, dual head)

@@ -17,7 +17,13 @@ def test_ablations_preset_is_tiny_plus_every_ablation():
     assert tiny.pipeline.imaps == [] and tiny.pipeline.methods == ["ours", "direct"]
     assert abl.pipeline.imaps == abl.eval_estimator.ablation.variants == ["full", "coords", "inv_focal", "none"]
     assert set(abl.pipeline.methods) > set(tiny.pipeline.methods)
-    assert abl.estimator == tiny.estimator and abl.policy == tiny.policy and abl.demos == tiny.demos
+    assert abl.estimator == tiny.estimator and abl.demos == tiny.demos
+    # the paper's heads at the tiny scale: ours / direct with diffusion and the whole-field output
+    from dataclasses import replace
+
+    assert abl.policy == replace(tiny.policy, output="field")
+    assert tiny.evaluate.methods["ours"].head == "gaussian" and abl.evaluate.methods["ours"].head == "diffusion"
+    assert abl.evaluate.methods["direct"].head == "diffusion"
 
 
 def test_committed_params_equal_default_composition(tmp_path):

@@ -235,3 +235,9 @@ def test_act_executes_gain_over_horizon_of_the_predicted_motion():
         target, _, status = loop.act(Obs(), np.eye(4), np.random.default_rng(0), 0)
         assert status == "move" and loop.horizon == 4
         np.testing.assert_allclose(target, scale_motion(T_o, gain / 4), atol=1e-6)
+    # never more than the whole prediction: gain 5 over 4 frames, or gain 2 on a one-frame field, executes T_o
+    for gain, horizon in ((5.0, 4), (2.0, 1)):
+        Ahead.horizon_frames = horizon
+        loop = ClosedLoop(env=None, policy=Ahead(), segmenter=SimMaskSegmenter(), control=ControlConfig(gain=gain))
+        target, _, _ = loop.act(Obs(), np.eye(4), np.random.default_rng(0), 0)
+        np.testing.assert_allclose(target, T_o, atol=1e-6)

@@ -55,7 +55,7 @@ def test_evaluate_stage_ground_truth_source_and_missing_checkpoint(tmp_path):
     run_stage("evaluate", run, overrides=ov, preset="smoke", root=tmp_path)
     d = json.loads((tmp_path / "metrics" / "eval" / "rotate" / "ground_truth.json").read_text())
     assert d["policy"]["source"] == "ground_truth" and d["hold_fraction"] == 0.0
-    with pytest.raises(MissingPolicyError, match="models/policy/rotate/direct/diffusion-full"):
+    with pytest.raises(MissingPolicyError, match="models/policy/rotate/direct/gaussian-full"):
         run_stage("evaluate", run, overrides=_ov("rotate", "direct"), preset="smoke", root=tmp_path)
 
 

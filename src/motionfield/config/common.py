@@ -48,7 +48,7 @@ class PolicySpec:
 
 
 def _default_policies() -> list[PolicySpec]:
-    return [PolicySpec("estimator", "diffusion", "full"), PolicySpec("direct", "diffusion", "full")]
+    return [PolicySpec("estimator", "gaussian", "full"), PolicySpec("direct", "gaussian", "full")]
 
 
 @dataclass

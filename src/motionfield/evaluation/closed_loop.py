@@ -335,7 +335,7 @@ class ClosedLoop:
             sample_seed: int) -> tuple[np.ndarray, PolicyOutput | None, str]:
         """One controller step: observation -> (gripper target (4,4), the policy's output or None, status).
 
-        The commanded motion is ``T_o ** (control.gain / horizon)``: the policy's prediction reaches
+        The commanded motion is ``T_o ** min(1, control.gain / horizon)``: the policy's prediction reaches
         ``horizon`` frames ahead (:func:`policy_horizon`), one control step is one frame.
         status is ``"move"`` or the reason of a hold (``"not_visible"``, ``"no_fit"``); a hold returns
         ``reference`` unchanged. The commanded camera-frame object motion is kept in ``self.last_motion``
@@ -352,7 +352,7 @@ class ClosedLoop:
             fit = fit_object_motion(out.field, out.mask, obs.K, self.control, rng)
         except NoActionError:
             return reference, out, "no_fit"
-        T_o = self._smooth(scale_motion(fit.T_o, self.control.gain / self.horizon))
+        T_o = self._smooth(scale_motion(fit.T_o, min(1.0, self.control.gain / self.horizon)))
         self.last_motion = T_o
         return gripper_target(reference, obs.T_bc, T_o), out, "move"
 

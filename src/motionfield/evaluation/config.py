@@ -47,9 +47,8 @@ class MethodConfig:
 
 def _default_methods() -> dict[str, MethodConfig]:
     return {
-        "ours": MethodConfig("Ours (estimator labels + diffusion)", "checkpoint", "estimator", "diffusion", "full"),
-        "direct": MethodConfig("General Flow (direct labels + diffusion)", "checkpoint", "direct", "diffusion",
-                               "full"),
+        "ours": MethodConfig("Ours (estimator labels)", "checkpoint", "estimator", "gaussian", "full"),
+        "direct": MethodConfig("General Flow (direct labels)", "checkpoint", "direct", "gaussian", "full"),
         "oracle": MethodConfig("Oracle labels + diffusion", "checkpoint", "oracle", "diffusion", "full"),
         "gaussian": MethodConfig("w/o Diffusion (Gaussian head)", "checkpoint", "estimator", "gaussian", "full"),
         "no_masked_noise": MethodConfig("w/o Diff. Masking", "checkpoint", "estimator", "diffusion",
@@ -67,8 +66,11 @@ class ControlConfig:
     Attributes:
         gain: speed relative to the demonstrations: the policy predicts the motion ``h`` frames ahead
             (``horizon_frames`` of the policy: ``policy.horizon`` x the labels' stride; 1 for the ground-truth
-            field), the commanded object motion per control step is ``T_o ** (gain / h)`` (SE(3) power via the
-            twist), so 1 replays the human's speed and moves a fraction of the predicted motion each step.
+            field), the commanded object motion per control step is ``T_o ** min(1, gain / h)`` (SE(3) power via
+            the twist), so 1 replays the human's speed and moves a fraction of the predicted motion each step;
+            never more than the whole prediction (the ground-truth field, h = 1, is always executed as is). The
+            tiny default 2 offsets the learned policies' under-predicted magnitudes (closed-loop action gain
+            ~0.4 at 1).
         smoothing: exponential smoothing of the commanded motion over steps (0 = off): the commanded twist is
             ``(1 - smoothing) * new + smoothing * previous`` (camera frame), which averages out step-to-step
             noise of sampled fields (a random rotation error per step otherwise accumulates as tilt).
@@ -83,7 +85,7 @@ class ControlConfig:
         min_inlier_frac: a fit whose inliers are fewer than this fraction of the points is rejected (hold).
     """
 
-    gain: float = 1.0
+    gain: float = 2.0
     smoothing: float = 0.0
     reference: str = "measured"
     max_points: int = 1500

@@ -196,7 +196,7 @@ class RigidConfig:
         residual: add the per-pixel motion head to the rigid field (non-rigid parts; false = exactly rigid).
     """
 
-    rotation_unit_deg: float = 2.0
+    rotation_unit_deg: float = 0.5
     twist_weight: float = 1.0
     residual: bool = False
 
@@ -296,7 +296,7 @@ class PolicyConfig:
     crop_min_px: int = 16
     intrinsics_map: str = "full"
     horizon: int = 5
-    output: str = "field"
+    output: str = "rigid"
     rigid: RigidConfig = field(default_factory=lambda: RigidConfig())
     model: UNetConfig = field(default_factory=lambda: UNetConfig(base_channels=8, channel_mults=[1, 2, 4, 8, 8]))
     diffusion: DiffusionConfig = field(default_factory=DiffusionConfig)

@@ -268,7 +268,7 @@ class DemosConfig:
 
     task: str = "rotate"
     num_demos: dict[str, int] = field(default_factory=lambda: {
-        "rotate": 6, "track": 6, "push": 6, "wrench": 6, "insert": 6})
+        "rotate": 12, "track": 12, "push": 12, "wrench": 12, "insert": 12})
     out_dir: str = "data/demos"
     max_retries: int = 10
     rgb_codec: str = "mp4"

@@ -1,6 +1,6 @@
 """``Policy.predict`` latency on CPU for both heads (the closed loop calls it once per control step).
 
-Builds each head's policy with the preset's architecture (weights random: latency does not depend on them) and
+Builds each head's policy (both outputs, ``policy.output``) with the preset's architecture (weights random: latency does not depend on them) and
 a synthetic 160x120 segmented RGBD observation, then times ``predict`` (resize, network(s), map back).
 Baseline in the same run: one bare U-Net forward of the Gaussian head at the policy resolution.
 
@@ -56,10 +56,11 @@ def main() -> None:
                       f_ref=60.0)
     results = {}
     for head in ("gaussian", "diffusion"):
-        pcfg = load([f"policy.head={head}"], preset=args.preset).policy
-        torch.manual_seed(0)
-        policy = Policy(PolicyModel(pcfg, norm))
-        results[head] = time_calls(lambda: policy.predict(obs, seed=0), args.calls)
+        for output in ("field", "rigid"):
+            pcfg = load([f"policy.head={head}", f"policy.output={output}"], preset=args.preset).policy
+            torch.manual_seed(0)
+            policy = Policy(PolicyModel(pcfg, norm))
+            results[head, output] = time_calls(lambda: policy.predict(obs, seed=0), args.calls)
         if head == "gaussian":
             unet = policy.model.head.unet
             x = torch.zeros(1, unet.down[0].conv1.in_channels, pcfg.height, pcfg.width)
@@ -68,13 +69,12 @@ def main() -> None:
     steps = load(preset=args.preset).policy.diffusion.inference_steps
     res = f"{pcfg.height}x{pcfg.width}"
     print(f"preset {args.preset}, policy input {res}, observation 160x120, {args.threads} threads, "
-          f"diffusion {steps} DDIM steps")
+          f"diffusion {steps} DDIM steps; outputs field (the paper) and rigid (twist votes)")
     print(f"unet_forward_baseline: {results['unet'] * 1e3:.2f} ms")
-    print(f"predict_gaussian_latency: {results['gaussian'] * 1e3:.2f} ms")
-    print(f"predict_diffusion_latency: {results['diffusion'] * 1e3:.2f} ms")
-    print(f"predict_gaussian_rate: {1.0 / results['gaussian']:.1f} Hz")
-    print(f"predict_diffusion_rate: {1.0 / results['diffusion']:.1f} Hz")
-
+    for (head, output), sec in ((k, v) for k, v in results.items() if k != "unet"):
+        print(f"predict_{head}_{output}_latency: {sec * 1e3:.2f} ms")
+    for (head, output), sec in ((k, v) for k, v in results.items() if k != "unet"):
+        print(f"predict_{head}_{output}_rate: {1.0 / sec:.1f} Hz")
 
 if __name__ == "__main__":
     main()

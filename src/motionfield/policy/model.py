@@ -206,7 +206,9 @@ class RigidOutput(FieldOutput):
 
     @property
     def heads(self) -> dict[str, int]:
-        return {"depth": 1, "motion": 3, "twist": 6}
+        """Depth, the twist votes and, with a residual, the per-pixel motion (no unused head: DDP needs every
+        parameter to get a gradient)."""
+        return {"depth": 1, "twist": 6, **({"motion": 3} if self.cfg.rigid.residual else {})}
 
     def _points(self, depth_x0: torch.Tensor, enc: Encoded) -> torch.Tensor:
         """B,3,h,w camera points (m, float64) at the x0 depth channel (z_ref off the mask); not differentiated."""

@@ -33,7 +33,8 @@ def test_wilson_interval_edge_cases():
 def _episode(seed, success, steps=30):
     return EpisodeResult(seed=seed, success=success, steps=steps, steps_to_success=steps if success else None,
                          step_limit=60, path_dev_mean_m=0.004, path_dev_max_m=0.01, final_goal_error_m=0.002,
-                         holds=1, compute_s=[0.05] * steps, sim_s=[0.03] * steps, task_metrics={"success": 1.0})
+                         holds=1, compute_s=[0.05] * steps, sim_s=[0.03] * steps,
+                         task_metrics={"success": float(success), "yaw_err_deg": 5.0 if success else 40.0 + seed % 7})
 
 
 RATES = {"ours": [4, 5, 3, 4, 3], "direct": [1, 2, 0, 1, 0], "oracle": [5, 5, 4, 5, 4],
@@ -83,6 +84,9 @@ def test_report_renders_tables_plots_and_dvc_metrics(tmp_path):
     assert "**mean over tasks**" in md
     assert "| label of no_mask_aug | **30%**" in md       # Table 2 row, pooled over wrench + insert
     assert "Translation MSE reduction vs direct: **62%**" in md
+    # where the episodes end: rotate / direct has 1 success of 5, so the median yaw error is a failure's
+    row = next(r for r in md.splitlines() if r.startswith("| rotate | label of direct | yaw_err_deg"))
+    assert float(row.split("yaw_err_deg ")[1].split(" ")[0]) >= 40
     for name in ("success", "ablation", "estimator"):
         assert (tmp_path / "reports" / "plots" / f"{name}.png").stat().st_size > 1000
         assert f"plots/{name}.png" in md

@@ -171,6 +171,23 @@ def detail_table(ev: Evaluations, methods: list[str]) -> list[str]:
                    "control rate (Hz)", "loop rate (Hz)", "holds", "action cos", "action gain"], rows)
 
 
+def final_state_table(ev: Evaluations, methods: list[str]) -> list[str]:
+    """Per task and method, the median over episodes of each of the task's own end-of-episode figures
+    (``per_episode[i].task_metrics`` without ``success``; e.g. rotate: goal distance, tilt, yaw error): which of
+    the success check's conditions the episodes miss."""
+    rows = []
+    for t in ev.tasks:
+        for m in methods:
+            r = ev.get(t, m)
+            eps = [e.get("task_metrics", {}) for e in (r or {}).get("per_episode", [])]
+            names = sorted({k for e in eps for k in e if k != "success"})
+            if not names:
+                continue
+            med = {k: float(np.median([e[k] for e in eps if k in e])) for k in names}
+            rows.append([t, ev.labels.get(m, m), ", ".join(f"{k} {v:.3g}" for k, v in med.items())])
+    return _table(["task", "method", "median over episodes at the end"], rows) if rows else []
+
+
 def estimator_section(est: dict[str, Any] | None, path: str) -> list[str]:
     """Waving-set errors (mean and median over frame pairs, gripper frame) estimator vs direct, the reductions,
     the synthetic-test errors, and every other scalar in a collapsed table."""
@@ -316,8 +333,11 @@ def render_markdown(ev: Evaluations, rc: ReportConfig, est: dict[str, Any] | Non
               "Control rate: 1 / controller compute per step (segmentation + policy + RANSAC/Kabsch + target); "
               "loop rate includes simulation and rendering. Action cos / gain: the commanded object motion against the "
               "ground-truth motion towards the demonstrated path (direction cosine of the object centre's "
-              "displacement, median magnitude ratio; 1 / 1 = perfect): a diagnostic of the policy's actions.", "",
-              "## Estimator evaluation (paper Figure 6 left)", ""]
+              "displacement, median magnitude ratio; 1 / 1 = perfect): a diagnostic of the policy's actions."]
+    final = final_state_table(ev, ev.methods)
+    if final:
+        lines += ["", "## Where the episodes end (each task's own success figures)", ""] + final
+    lines += ["", "## Estimator evaluation (paper Figure 6 left)", ""]
     lines += estimator_section(est, rc.estimator_metrics)
     if "estimator" in plots:
         lines += ["", f"![estimator]({plots['estimator']})"]

@@ -69,13 +69,17 @@ def test_exact_tracks_end_where_the_simulator_moves_each_start_point():
     p0 = np.stack([us, vs], 1).astype(np.float32)[::7]
     p0 = np.concatenate([p0, [[0.0, 0.0]]]).astype(np.float32)           # a start point off the object
     n = len(p0)
-    tracks = Tracks(points0=p0, points1=p0 + 5.0, valid=np.ones(n, bool), fb_error=np.zeros(n, np.float32),
+    valid = np.ones(n, bool)
+    valid[0] = False                                                         # a track the tracker dropped
+    tracks = Tracks(points0=p0, points1=p0 + 5.0, valid=valid, fb_error=np.zeros(n, np.float32),
                     patch_error=np.zeros(n, np.float32))
     ex = exact_tracks(WavingPair(0, 0, 2, m, tracks, truth), v.K)
     T = gt_object_motion(v, "object", 0, 2)
-    P0 = G.unproject(p0[:-1].astype(np.float64), truth.field[0, p0[:-1, 1].astype(int), p0[:-1, 0].astype(int)], v.K)
-    np.testing.assert_allclose(ex.points1[:-1], G.project(G.transform_points(T, P0), v.K), atol=1e-3)
-    assert ex.valid[:-1].all() and not ex.valid[-1]
+    P0 = G.unproject(p0[1:-1].astype(np.float64), truth.field[0, p0[1:-1, 1].astype(int), p0[1:-1, 0].astype(int)],
+                     v.K)
+    np.testing.assert_allclose(ex.points1[1:-1], G.project(G.transform_points(T, P0), v.K), atol=1e-3)
+    assert ex.valid[1:-1].all() and not ex.valid[-1]
+    assert not ex.valid[0]                                                   # the same tracks as the tracker
     with pytest.raises(ValueError, match="clean depth"):
         exact_tracks(WavingPair(0, 0, 2, m, tracks, None), v.K)
 

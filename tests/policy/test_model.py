@@ -196,3 +196,56 @@ def test_validation_rotation_error_is_the_angle_between_the_fitted_rotations():
     err, label_rot = rotation_errors(pred, lab, mask[:, 0].bool(), K)
     assert torch.allclose(label_rot, torch.tensor([3.0, 3.0], dtype=torch.float64), atol=1e-6)
     assert torch.allclose(err, torch.tensor([2.0, 0.0], dtype=torch.float64), atol=1e-6)
+
+
+def test_rotation_log_inverts_the_exponential_up_to_pi():
+    from scipy.spatial.transform import Rotation
+
+    from motionfield.policy.model import rotation_log
+
+    rng = np.random.default_rng(0)
+    axes = rng.normal(size=(6, 3))
+    axes /= np.linalg.norm(axes, axis=1, keepdims=True)
+    angles = np.array([0.0, 1e-8, 0.3, 2.5, np.pi - 1e-6, np.pi - 1e-9])
+    w = axes * angles[:, None]
+    R = torch.from_numpy(Rotation.from_rotvec(w).as_matrix())
+    got = rotation_log(R).numpy()
+    np.testing.assert_allclose(np.linalg.norm(got, axis=1), angles, atol=1e-5)
+    np.testing.assert_allclose(Rotation.from_rotvec(got).as_matrix(), R.numpy(), atol=1e-5)
+
+
+def test_label_twist_is_taken_about_the_predicted_points_centroid(setup):
+    """With a predicted depth that differs from the label's, the recovered twist is the label's rigid motion
+    expressed about the prediction's centroid: applied about that centroid it reproduces the label's motion."""
+    from scipy.spatial.transform import Rotation
+
+    pcfg, fs, norm, b = setup
+    m = _model(pcfg, norm, head="gaussian", output="rigid")
+    batch = b.batch(np.arange(2))
+    enc = m.encode(batch)
+    out = m.head.output
+    depth = encode_field(batch.field, enc, norm)[:, :1]
+    twist = torch.tensor([[0.4, -0.3, 0.8, 1.5, -0.7, 2.0], [-1.0, 0.2, 0.1, -0.4, 0.9, 0.3]])
+    P_label = out._points(depth, enc)
+    x0 = torch.cat([depth, rigid_field(twist, P_label, enc.mask, norm.motion_scale_m, out.rotation_unit)], 1)
+    shifted = depth + 0.8 * enc.mask                                        # the prediction's depth: further away
+    got, ok = out.label_twist(x0, enc, batch.mask_object, shifted)
+    assert ok.all() and not torch.allclose(got[:, :3], twist[:, :3], atol=1e-3)     # v moves with the centroid
+    scale = norm.motion_scale_m
+    for i in range(2):
+        mk = enc.mask[i, 0].bool().numpy()
+        c_pred = out._points(shifted, enc)[i].numpy()[:, mk].mean(1)
+        R = Rotation.from_rotvec(got[i, 3:].double().numpy() * out.rotation_unit).as_matrix()
+        P = P_label[i].numpy()[:, mk]
+        motion = (R - np.eye(3)) @ (P - c_pred[:, None]) + got[i, :3].double().numpy()[:, None] * scale
+        np.testing.assert_allclose(motion, x0[i, 1:].double().numpy()[:, mk] * scale, atol=2e-6)
+
+
+def test_checkpoint_configs_from_before_the_output_option_are_the_field_output(setup):
+    from motionfield.config import to_dict
+    from motionfield.policy.policy import policy_config_from_dict
+
+    pcfg = setup[0]
+    old = {k: v for k, v in to_dict(pcfg).items() if k not in ("output", "rigid")}
+    assert policy_config_from_dict(old).output == "field"
+    assert policy_config_from_dict(to_dict(pcfg)).output == pcfg.output == "rigid"

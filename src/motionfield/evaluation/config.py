@@ -68,7 +68,7 @@ class ControlConfig:
             (``horizon_frames`` of the policy: ``policy.horizon`` x the labels' stride; 1 for the ground-truth
             field), the commanded object motion per control step is ``T_o ** min(1, gain / h)`` (SE(3) power via
             the twist), so 1 replays the human's speed and moves a fraction of the predicted motion each step;
-            never more than the whole prediction (the ground-truth field, h = 1, is always executed as is). The
+            never more than the whole prediction (so with gain >= 1 the ground-truth field, h = 1, is executed as is). The
             tiny default 2 offsets the learned policies' under-predicted magnitudes (closed-loop action gain
             ~0.4 at 1).
         smoothing: exponential smoothing of the commanded motion over steps (0 = off): the commanded twist is

@@ -170,7 +170,8 @@ def load_waving(root: Path, wc: WavingEvalConfig, tracker: Tracker, seed: int,
 
 def exact_tracks(pair: WavingPair, K: np.ndarray) -> Tracks:
     """The pair's tracks with their frame-t2 ends where the simulator's field takes each start point (the
-    tracker's error removed; the same start points; valid where the simulator's field is). Needs ``pair.truth``."""
+    tracker's error removed; the same start points and the same tracks: valid where the tracker kept the track and
+    the simulator's field is defined). Needs ``pair.truth``."""
     if pair.truth is None:
         raise ValueError(f"waving pair (video {pair.video}, t={pair.t}): exact tracks need the simulator's field "
                          "(a video with clean depth)")
@@ -178,7 +179,7 @@ def exact_tracks(pair: WavingPair, K: np.ndarray) -> Tracks:
     h, w = gt.valid.shape
     u = np.clip(np.rint(tr.points0[:, 0]).astype(np.int64), 0, w - 1)
     v = np.clip(np.rint(tr.points0[:, 1]).astype(np.int64), 0, h - 1)
-    ok = gt.valid[v, u] & (gt.field[0, v, u] > 0)
+    ok = tr.valid & gt.valid[v, u] & (gt.field[0, v, u] > 0)
     u, v = u[ok], v[ok]
     P0 = unproject(tr.points0[ok].astype(np.float64), gt.field[0, v, u].astype(np.float64), K)
     points1 = tr.points1.copy()

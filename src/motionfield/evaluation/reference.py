@@ -30,7 +30,7 @@ class GroundTruthFieldPolicy:
 
     @property
     def horizon_frames(self) -> float:
-        """Frames ahead the field reaches (the loop executes ``gain / horizon_frames`` of it per step)."""
+        """Frames ahead the field reaches (the loop executes ``min(1, gain / horizon_frames)`` of it per step)."""
         return self.lookahead_frames
 
     def object_motion(self) -> np.ndarray:

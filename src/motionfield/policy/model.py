@@ -27,7 +27,9 @@ Outputs (registry ``OUTPUTS``, ``policy.output``): how the U-Net's heads become 
 """
 from __future__ import annotations
 
+import math
 from abc import ABC, abstractmethod
+
 import torch
 from torch import nn
 from torch.nn import functional as F
@@ -143,12 +145,26 @@ def rigid_field(twist: torch.Tensor, points: torch.Tensor, mask: torch.Tensor, m
     return (motion * m).to(twist.dtype)
 
 
+def rotation_angle(R: torch.Tensor) -> torch.Tensor:
+    """Rotation angles B (rad, in [0, pi]) of rotation matrices B,3,3."""
+    return torch.arccos(((R.diagonal(dim1=1, dim2=2).sum(-1) - 1.0) / 2.0).clamp(-1.0, 1.0))
+
+
 def rotation_log(R: torch.Tensor) -> torch.Tensor:
-    """Rotation vectors B,3 (rad) of rotation matrices B,3,3 (angles below pi)."""
-    cos = ((R.diagonal(dim1=1, dim2=2).sum(-1) - 1.0) / 2.0).clamp(-1.0, 1.0)
-    theta = torch.arccos(cos)
+    """Rotation vectors B,3 (rad) of rotation matrices B,3,3; near pi the axis comes from R + I (the skew part
+    vanishes there)."""
+    theta = rotation_angle(R)
+    skew = torch.stack([R[:, 2, 1] - R[:, 1, 2], R[:, 0, 2] - R[:, 2, 0], R[:, 1, 0] - R[:, 0, 1]], -1)
     k = torch.where(theta < 1e-6, 0.5 + theta ** 2 / 12.0, theta / (2.0 * torch.sin(theta).clamp_min(1e-12)))
-    return k[:, None] * torch.stack([R[:, 2, 1] - R[:, 1, 2], R[:, 0, 2] - R[:, 2, 0], R[:, 1, 0] - R[:, 0, 1]], -1)
+    w = k[:, None] * skew
+    near_pi = theta > torch.pi - 1e-3
+    if near_pi.any():
+        B = R + torch.eye(3, dtype=R.dtype, device=R.device)      # = 2 a a^T at pi: any non-zero column is ~a
+        col = B.gather(2, torch.linalg.vector_norm(B, dim=1).argmax(1)[:, None, None].expand(-1, 3, 1))[..., 0]
+        axis = col / torch.linalg.vector_norm(col, dim=1, keepdim=True).clamp_min(1e-12)
+        axis = torch.where((axis * skew).sum(1, keepdim=True) < 0, -axis, axis)
+        w = torch.where(near_pi[:, None], theta[:, None] * axis, w)
+    return w
 
 
 def weighted_kabsch(P: torch.Tensor, Q: torch.Tensor, w: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
@@ -202,7 +218,7 @@ class RigidOutput(FieldOutput):
 
     def __init__(self, cfg: PolicyConfig, norm: Normalizer):
         super().__init__(cfg, norm)
-        self.rotation_unit = float(torch.deg2rad(torch.tensor(cfg.rigid.rotation_unit_deg)))
+        self.rotation_unit = math.radians(cfg.rigid.rotation_unit_deg)
 
     @property
     def heads(self) -> dict[str, int]:

@@ -152,7 +152,9 @@ class Policy:
 
 
 def policy_config_from_dict(d: dict, path: str | os.PathLike = "<dict>") -> PolicyConfig:
-    """Typed ``PolicyConfig`` of a plain dict (e.g. from a checkpoint); CheckpointFileError if incompatible."""
+    """Typed ``PolicyConfig`` of a plain dict (e.g. from a checkpoint); CheckpointFileError if incompatible.
+    A config written before ``policy.output`` existed is the whole-field output (what those checkpoints hold)."""
+    d = {**d, "output": d.get("output", "field")}
     try:
         return OmegaConf.to_object(OmegaConf.merge(OmegaConf.structured(PolicyConfig), d))
     except (ConfigError, OmegaConfBaseException) as err:

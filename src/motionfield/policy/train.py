@@ -110,15 +110,14 @@ def rotation_errors(pred: torch.Tensor, label: torch.Tensor, mask: torch.Tensor,
     frame's labeled pixels (both at the label's depth), and the label's own rotation angle. The field loss barely
     sees rotation; the closed loop executes it."""
     from motionfield.estimator.motion_base import unproject_pixels
-    from motionfield.policy.model import rotation_log, weighted_kabsch
+    from motionfield.policy.model import rotation_angle, weighted_kabsch
 
     B = pred.shape[0]
     P0 = unproject_pixels(label[:, 0].double(), K).reshape(B, 3, -1).transpose(1, 2)
     w = mask.reshape(B, -1).double()
     R_p, _ = weighted_kabsch(P0, P0 + pred[:, 1:].double().reshape(B, 3, -1).transpose(1, 2), w)
     R_l, _ = weighted_kabsch(P0, P0 + label[:, 1:].double().reshape(B, 3, -1).transpose(1, 2), w)
-    angle = lambda R: torch.rad2deg(torch.linalg.vector_norm(rotation_log(R), dim=1))  # noqa: E731
-    return torch.stack([angle(R_p @ R_l.transpose(1, 2)), angle(R_l)])
+    return torch.rad2deg(torch.stack([rotation_angle(R_p @ R_l.transpose(1, 2)), rotation_angle(R_l)]))
 
 
 def _resume_state(step: int, model: PolicyModel, opt, sched, ema: EMA) -> dict[str, Any]:

@@ -1,21 +1,13 @@
 """DDP under gloo on CPU with two processes: same weights on both ranks, rank 0 alone writes."""
-import os
-import socket
-
 import pytest
 import torch
 import torch.multiprocessing as mp
 
-
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
+from tests.ddp import free_port, set_rank_env
 
 
 def _worker(rank: int, world: int, port: int, root: str, q) -> None:
-    os.environ.update(MASTER_ADDR="127.0.0.1", MASTER_PORT=str(port), RANK=str(rank), WORLD_SIZE=str(world),
-                      LOCAL_RANK=str(rank), LOCAL_WORLD_SIZE=str(world))
+    set_rank_env(rank, world, port)
     torch.set_num_threads(1)
     from pathlib import Path
 
@@ -41,7 +33,7 @@ def _worker(rank: int, world: int, port: int, root: str, q) -> None:
 def test_two_process_gloo_ddp(tmp_path):
     ctx = mp.get_context("spawn")
     q = ctx.SimpleQueue()
-    mp.start_processes(_worker, args=(2, _free_port(), str(tmp_path), q), nprocs=2, start_method="spawn")
+    mp.start_processes(_worker, args=(2, free_port(), str(tmp_path), q), nprocs=2, start_method="spawn")
     out = sorted(q.get() for _ in range(2))
     (_, s0, a0, b0, e0), (_, s1, a1, b1, e1) = out
     assert s0 == s1 == 4                      # 16 samples / (4 per rank x 2 ranks) = 2 steps x 2 epochs

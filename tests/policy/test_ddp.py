@@ -1,22 +1,14 @@
 """Policy training under DDP (gloo on CPU, two processes): both ranks end with the same EMA weights, for both
 outputs (the rigid output without a residual must leave no parameter without a gradient)."""
-import os
-import socket
-
 import pytest
 import torch
 import torch.multiprocessing as mp
 
-
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
+from tests.ddp import free_port, set_rank_env
 
 
 def _worker(rank: int, world: int, port: int, output: str, q) -> None:
-    os.environ.update(MASTER_ADDR="127.0.0.1", MASTER_PORT=str(port), RANK=str(rank), WORLD_SIZE=str(world),
-                      LOCAL_RANK=str(rank), LOCAL_WORLD_SIZE=str(world))
+    set_rank_env(rank, world, port)
     torch.set_num_threads(1)
     from dataclasses import replace
 
@@ -49,7 +41,7 @@ def _worker(rank: int, world: int, port: int, output: str, q) -> None:
 def test_two_process_gloo_ddp(output):
     ctx = mp.get_context("spawn")
     q = ctx.SimpleQueue()
-    mp.start_processes(_worker, args=(2, _free_port(), output, q), nprocs=2, start_method="spawn")
+    mp.start_processes(_worker, args=(2, free_port(), output, q), nprocs=2, start_method="spawn")
     (_, s0, a0, b0), (_, s1, a1, b1) = sorted(q.get() for _ in range(2))
     assert s0 == s1 == 3
     assert a0 == pytest.approx(a1, abs=1e-6) and b0 == pytest.approx(b1, rel=1e-7)

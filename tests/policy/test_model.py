@@ -112,7 +112,7 @@ def test_output_names_match_the_registry():
 def test_rigid_field_is_the_se3_motion_about_the_centroid():
     from scipy.spatial.transform import Rotation
 
-    from motionfield.estimator.motion_base import unproject_pixels
+    from motionfield.geometry.batched import unproject_pixels
 
     rng = np.random.default_rng(0)
     h, w = 12, 16
@@ -134,19 +134,27 @@ def test_rigid_field_is_the_se3_motion_about_the_centroid():
     assert (field[:, :, 0, 0] == 0).all()                      # off the mask
 
 
-def test_label_twist_recovers_the_twist_of_a_rigid_label(setup):
-    """The twist loss's target: Kabsch on a label made by a known twist gives that twist back."""
-    from dataclasses import replace
+TWIST = torch.tensor([[0.4, -0.3, 0.8, 1.5, -0.7, 2.0], [-1.0, 0.2, 0.1, -0.4, 0.9, 0.3]])
 
+
+def _rigid_label(setup):
+    """A rigid-output model and a label x0 of two frames made by the known twists ``TWIST`` at the label's depth:
+    (model's output, enc, batch, label depth x0, label x0)."""
     pcfg, fs, norm, b = setup
     m = _model(pcfg, norm, head="gaussian", output="rigid")
     batch = b.batch(np.arange(2))
     enc = m.encode(batch)
     out = m.head.output
     depth = encode_field(batch.field, enc, norm)[:, :1]
-    twist = torch.tensor([[0.4, -0.3, 0.8, 1.5, -0.7, 2.0], [-1.0, 0.2, 0.1, -0.4, 0.9, 0.3]])
-    x0 = torch.cat([depth, rigid_field(twist, out._points(depth, enc), enc.mask, norm.motion_scale_m,
+    x0 = torch.cat([depth, rigid_field(TWIST, out._points(depth, enc), enc.mask, norm.motion_scale_m,
                                        out.rotation_unit)], 1)
+    return out, enc, batch, depth, x0
+
+
+def test_label_twist_recovers_the_twist_of_a_rigid_label(setup):
+    """The twist loss's target: Kabsch on a label made by a known twist gives that twist back."""
+    out, enc, batch, depth, x0 = _rigid_label(setup)
+    twist = TWIST
     got, ok = out.label_twist(x0, enc, batch.mask_object, depth)
     assert ok.all() and torch.allclose(got, twist, atol=1e-4)
     # and the loss term is zero for a perfect prediction, positive otherwise
@@ -180,7 +188,7 @@ def test_rigid_output_without_residual_predicts_a_rigid_field(setup, head):
 
 
 def test_validation_rotation_error_is_the_angle_between_the_fitted_rotations():
-    from motionfield.estimator.motion_base import unproject_pixels
+    from motionfield.geometry.batched import unproject_pixels
     from motionfield.policy.train import rotation_errors
 
     h, w = 10, 12
@@ -195,13 +203,13 @@ def test_validation_rotation_error_is_the_angle_between_the_fitted_rotations():
                                                            dtype=torch.float64), P, mask, 1.0, unit)], 1)
     err, label_rot = rotation_errors(pred, lab, mask[:, 0].bool(), K)
     assert torch.allclose(label_rot, torch.tensor([3.0, 3.0], dtype=torch.float64), atol=1e-6)
-    assert torch.allclose(err, torch.tensor([2.0, 0.0], dtype=torch.float64), atol=1e-6)
+    assert torch.allclose(err, torch.tensor([2.0, 0.0], dtype=torch.float64), atol=1e-4)   # arccos near 0
 
 
 def test_rotation_log_inverts_the_exponential_up_to_pi():
     from scipy.spatial.transform import Rotation
 
-    from motionfield.policy.model import rotation_log
+    from motionfield.geometry.batched import rotation_log
 
     rng = np.random.default_rng(0)
     axes = rng.normal(size=(6, 3))
@@ -219,15 +227,9 @@ def test_label_twist_is_taken_about_the_predicted_points_centroid(setup):
     expressed about the prediction's centroid: applied about that centroid it reproduces the label's motion."""
     from scipy.spatial.transform import Rotation
 
-    pcfg, fs, norm, b = setup
-    m = _model(pcfg, norm, head="gaussian", output="rigid")
-    batch = b.batch(np.arange(2))
-    enc = m.encode(batch)
-    out = m.head.output
-    depth = encode_field(batch.field, enc, norm)[:, :1]
-    twist = torch.tensor([[0.4, -0.3, 0.8, 1.5, -0.7, 2.0], [-1.0, 0.2, 0.1, -0.4, 0.9, 0.3]])
+    out, enc, batch, depth, x0 = _rigid_label(setup)
+    twist, norm = TWIST, out.norm
     P_label = out._points(depth, enc)
-    x0 = torch.cat([depth, rigid_field(twist, P_label, enc.mask, norm.motion_scale_m, out.rotation_unit)], 1)
     shifted = depth + 0.8 * enc.mask                                        # the prediction's depth: further away
     got, ok = out.label_twist(x0, enc, batch.mask_object, shifted)
     assert ok.all() and not torch.allclose(got[:, :3], twist[:, :3], atol=1e-3)     # v moves with the centroid

@@ -22,21 +22,9 @@ from typing import Callable
 
 import torch
 
+from motionfield.geometry.batched import unproject_pixels, weighted_kabsch
+
 MotionBase = Callable[..., torch.Tensor]
-
-
-def unproject_pixels(z: torch.Tensor, K: torch.Tensor, du: torch.Tensor | None = None,
-               dv: torch.Tensor | None = None) -> torch.Tensor:
-    """``B,3,H,W`` float64 camera points of every pixel (u + du, v + dv) at depth ``z`` (``B,H,W``, any unit)."""
-    B, H, W = z.shape
-    dt = torch.float64
-    v, u = torch.meshgrid(torch.arange(H, device=z.device, dtype=dt), torch.arange(W, device=z.device, dtype=dt),
-                          indexing="ij")
-    fx, fy, cx, cy = (K[:, i, j].to(dt)[:, None, None] for i, j in ((0, 0), (1, 1), (0, 2), (1, 2)))
-    uu = u if du is None else u + du.to(dt)
-    vv = v if dv is None else v + dv.to(dt)
-    z = z.to(dt)
-    return torch.stack([(uu - cx) / fx * z, (vv - cy) / fy * z, z], 1)
 
 
 def lifted_tracks(depth: torch.Tensor, flow: torch.Tensor, K: torch.Tensor, z_ref: torch.Tensor
@@ -133,20 +121,13 @@ def base_rigid(depth, flow, valid, K, z_ref, motion_unit, iters: int = 6, cauchy
     Q = P + D.reshape(B, 3, -1).transpose(1, 2)
     on = w0[..., None] > 0
     P, Q = torch.where(on, P, 0.0), torch.where(on, Q, 0.0)
-    eye = torch.eye(3, dtype=dt, device=depth.device)
     w = w0
     for _ in range(iters):
-        ws = w.sum(1).clamp(min=1e-12)[:, None]
-        pbar, qbar = (w[..., None] * P).sum(1) / ws, (w[..., None] * Q).sum(1) / ws
-        Hm = torch.einsum("bn,bni,bnj->bij", w, P - pbar[:, None], Q - qbar[:, None])
-        U, _, Vh = torch.linalg.svd(Hm + 1e-12 * eye)
-        d = torch.sign(torch.linalg.det(Vh.transpose(1, 2) @ U.transpose(1, 2)))
-        S = torch.diag_embed(torch.stack([torch.ones_like(d), torch.ones_like(d), d], 1))
-        R = Vh.transpose(1, 2) @ S @ U.transpose(1, 2)
-        r = torch.linalg.norm(((P - pbar[:, None]) @ R.transpose(1, 2) + qbar[:, None]) - Q, dim=2) / motion_unit
+        R, t = weighted_kabsch(P, Q, w)
+        r = torch.linalg.norm(P @ R.transpose(1, 2) + t[:, None] - Q, dim=2) / motion_unit
         w = _cauchy_weights(w0, r, cauchy_c, min_scale)
     Xa = _field_points(depth, K, z_ref)
-    out = ((Xa - pbar[:, None]) @ (R - eye).transpose(1, 2) + (qbar - pbar)[:, None]) / motion_unit
+    out = (Xa @ R.transpose(1, 2) + t[:, None] - Xa) / motion_unit
     return _to_image(out, w0, depth.shape, flow.dtype)
 
 

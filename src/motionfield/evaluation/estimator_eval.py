@@ -239,12 +239,13 @@ def noisy_video(video: Video, std_m: float, rng: np.random.Generator) -> Video:
 
 
 def waving_records(labeler: Labeler, waving: list[WavingVideo], wc: WavingEvalConfig, fc: FitConfig, seed: int,
-                   std_m: float = 0.0, max_frames: int = 0, keep_labels: int = -1
+                   std_m: float = 0.0, max_frames: int = 0, keep_labels: int = -1, extra_frames: Sequence[str] = ()
                    ) -> tuple[list[dict[str, Any]], dict[int, list[MotionFieldLabel]]]:
     """Per-pair SE(3) errors of one labeler on the waving set (optionally with added depth noise).
 
-    Returns the records (video, object, t, trans_sq_mm2, rot_fro, fit_ok, points) and, for video index
-    ``keep_labels``, the labels themselves (for pictures).
+    Returns the records (video, object, t, trans_sq_mm2 in ``wc.frame``, ``trans_sq_mm2@<f>`` for each of
+    ``extra_frames``, rot_fro (the same in every frame), fit_ok, points) and, for video index ``keep_labels``, the
+    labels themselves (for pictures).
     """
     records, kept = [], {}
     for wv in waving:
@@ -261,6 +262,8 @@ def waving_records(labeler: Labeler, waving: list[WavingVideo], wc: WavingEvalCo
             tse, rot = pair_errors(T_fit, T_gt, frame_pose(v, wc.frame, wc.object, p.t))
             rec = {"video": v.name, "object": wv.object_name, "t": p.t, "trans_sq_mm2": tse, "rot_fro": rot,
                    "fit_ok": T_fit is not None, "points": int(np.count_nonzero(lab.valid))}
+            for f in extra_frames:
+                rec[f"trans_sq_mm2@{f}"] = pair_errors(T_fit, T_gt, frame_pose(v, f, wc.object, p.t))[0]
             if p.truth is not None:
                 rec.update(field_errors(lab, p.truth))
             records.append(rec)
@@ -302,21 +305,30 @@ def common_pairs(records: dict[str, list[dict[str, Any]]]) -> dict[str, Any]:
     return out
 
 
+def in_frame(records: list[dict[str, Any]], frame: str) -> list[dict[str, Any]]:
+    """The records with their translation error in ``frame`` (kept by ``waving_records(extra_frames=...)``)."""
+    return [{**r, "trans_sq_mm2": r[f"trans_sq_mm2@{frame}"]} for r in records]
+
+
 def error_decomposition(labelers: dict[str, Labeler], waving: list[WavingVideo], wc: WavingEvalConfig,
-                        fc: FitConfig, seed: int) -> dict[str, Any]:
+                        fc: FitConfig, seed: int, tracked: dict[str, list[dict[str, Any]]]) -> dict[str, Any]:
     """Where the SE(3) errors come from: both methods with the simulator's exact tracks (:func:`exact_tracks`),
-    in the object's own frame, and both together; headline figures and the reduction of each."""
+    in the object's own frame, and both together; headline figures and the reduction of each.
+
+    ``tracked``: each method's records with the tracker's tracks, with the object-frame error
+    (``extra_frames=(wc.object,)``); only the exact-tracks pass labels the waving set again."""
     exact = [dataclasses.replace(wv, pairs=[dataclasses.replace(p, tracks=exact_tracks(p, wv.video.K))
                                             for p in wv.pairs]) for wv in waving]
-    in_object = dataclasses.replace(wc, frame=wc.object)
+    exact_rec = {m: waving_records(labelers[m], exact, wc, fc, seed, extra_frames=(wc.object,))[0] for m in METHODS}
     keys = ("translation_mse", "translation_mse_median", "rotation_fro", "field_epe_mm")
     out: dict[str, Any] = {}
-    for name, W, c in (("exact_tracks", exact, wc), ("object_frame", waving, in_object),
-                       ("exact_tracks_object_frame", exact, in_object)):
+    for name, recs in (("exact_tracks", exact_rec),
+                       ("object_frame", {m: in_frame(tracked[m], wc.object) for m in METHODS}),
+                       ("exact_tracks_object_frame", {m: in_frame(exact_rec[m], wc.object) for m in METHODS})):
         row: dict[str, Any] = {}
         for m in METHODS:
-            s = summarize(waving_records(labelers[m], W, c, fc, seed)[0])
-            row[m] = {k: s[k] for k in keys if k in s}
+            s_ = summarize(recs[m])
+            row[m] = {k: s_[k] for k in keys if k in s_}
         row["translation_mse_reduction"] = reduction(row["estimator"]["translation_mse"],
                                                      row["direct"]["translation_mse"])
         row["rotation_fro_reduction"] = reduction(row["estimator"]["rotation_fro"], row["direct"]["rotation_fro"])
@@ -365,9 +377,14 @@ def run(cfg: Any, ctx: Any) -> dict[str, float]:
     if ec.waving.enabled:
         waving = load_waving(ctx.inp(ec.waving_dir), ec.waving, build_tracker(ec.waving.tracker), seed, ctx.progress)
         fig_video = min(ec.figures.video, len(waving) - 1)
+        decompose = ec.waving.decomposition
+        if decompose and any(p.truth is None for wv in waving for p in wv.pairs):
+            raise ValueError(f"{ec.waving_dir}: eval_estimator.waving.decomposition needs the simulator's field "
+                             "(videos with clean depth); set it to false for videos without")
         result["waving"] = {}
         for name, lab in labelers.items():
-            records[name], k = waving_records(lab, waving, ec.waving, ec.fit, seed, keep_labels=fig_video)
+            records[name], k = waving_records(lab, waving, ec.waving, ec.fit, seed, keep_labels=fig_video,
+                                              extra_frames=(ec.waving.object,) if decompose else ())
             kept[name] = k.get(fig_video, [])
             result["waving"][name] = summarize(records[name])
         w = result["waving"]
@@ -376,11 +393,8 @@ def run(cfg: Any, ctx: Any) -> dict[str, float]:
         w["translation_mse_median_reduction"] = reduction(w["estimator"]["translation_mse_median"],
                                                           w["direct"]["translation_mse_median"])
         w["rotation_fro_reduction"] = reduction(w["estimator"]["rotation_fro"], w["direct"]["rotation_fro"])
-        if ec.waving.decomposition:
-            if any(p.truth is None for wv in waving for p in wv.pairs):
-                raise ValueError(f"{ec.waving_dir}: eval_estimator.waving.decomposition needs the simulator's field "
-                                 "(videos with clean depth); set it to false for videos without")
-            w["decomposition"] = error_decomposition(labelers, waving, ec.waving, ec.fit, seed)
+        if decompose:
+            w["decomposition"] = error_decomposition(labelers, waving, ec.waving, ec.fit, seed, records)
         result["robustness"] = robustness_curve(labelers, waving, ec, seed, result["waving"], ctx.progress)
     result["ablation"] = ablation(ec, ctx, seed, test, waving)
     result["wall_s"] = time.perf_counter() - t0

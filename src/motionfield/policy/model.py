@@ -34,9 +34,9 @@ import torch
 from torch import nn
 from torch.nn import functional as F
 
-from motionfield.estimator.motion_base import unproject_pixels
 from motionfield.estimator.unet import UNet
 from motionfield.geometry import INTRINSICS_MAP_CHANNELS
+from motionfield.geometry.batched import hat, rotation_log, unproject_pixels, weighted_kabsch
 from motionfield.label.registry import Registry
 from motionfield.policy.config import PolicyConfig
 from motionfield.policy.data import Batch, Normalizer
@@ -119,13 +119,6 @@ def _masked_mean(x: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
     return (x * mask).sum(dim=(2, 3)) / mask.sum(dim=(2, 3)).clamp_min(1.0)
 
 
-def _hat(w: torch.Tensor) -> torch.Tensor:
-    """Skew matrices B,3,3 of rotation vectors B,3."""
-    z = torch.zeros_like(w[:, 0])
-    return torch.stack([torch.stack([z, -w[:, 2], w[:, 1]], -1), torch.stack([w[:, 2], z, -w[:, 0]], -1),
-                        torch.stack([-w[:, 1], w[:, 0], z], -1)], 1)
-
-
 def rigid_field(twist: torch.Tensor, points: torch.Tensor, mask: torch.Tensor, motion_scale: float,
                 rotation_unit: float) -> torch.Tensor:
     """The motion (B,3,h,w, motion units) of every point under one SE(3) per object.
@@ -139,44 +132,10 @@ def rigid_field(twist: torch.Tensor, points: torch.Tensor, mask: torch.Tensor, m
     dt = torch.float64
     P, m = points.to(dt), mask.to(dt)
     c = _masked_mean(P, m)[:, :, None, None]
-    R = torch.linalg.matrix_exp(_hat(twist[:, 3:].to(dt) * rotation_unit)) - torch.eye(3, dtype=dt,
+    R = torch.linalg.matrix_exp(hat(twist[:, 3:].to(dt) * rotation_unit)) - torch.eye(3, dtype=dt,
                                                                                         device=twist.device)
     motion = torch.einsum("bij,bjhw->bihw", R, P - c) / motion_scale + twist[:, :3].to(dt)[:, :, None, None]
     return (motion * m).to(twist.dtype)
-
-
-def rotation_angle(R: torch.Tensor) -> torch.Tensor:
-    """Rotation angles B (rad, in [0, pi]) of rotation matrices B,3,3."""
-    return torch.arccos(((R.diagonal(dim1=1, dim2=2).sum(-1) - 1.0) / 2.0).clamp(-1.0, 1.0))
-
-
-def rotation_log(R: torch.Tensor) -> torch.Tensor:
-    """Rotation vectors B,3 (rad) of rotation matrices B,3,3; near pi the axis comes from R + I (the skew part
-    vanishes there)."""
-    theta = rotation_angle(R)
-    skew = torch.stack([R[:, 2, 1] - R[:, 1, 2], R[:, 0, 2] - R[:, 2, 0], R[:, 1, 0] - R[:, 0, 1]], -1)
-    k = torch.where(theta < 1e-6, 0.5 + theta ** 2 / 12.0, theta / (2.0 * torch.sin(theta).clamp_min(1e-12)))
-    w = k[:, None] * skew
-    near_pi = theta > torch.pi - 1e-3
-    if near_pi.any():
-        B = R + torch.eye(3, dtype=R.dtype, device=R.device)      # = 2 a a^T at pi: any non-zero column is ~a
-        col = B.gather(2, torch.linalg.vector_norm(B, dim=1).argmax(1)[:, None, None].expand(-1, 3, 1))[..., 0]
-        axis = col / torch.linalg.vector_norm(col, dim=1, keepdim=True).clamp_min(1e-12)
-        axis = torch.where((axis * skew).sum(1, keepdim=True) < 0, -axis, axis)
-        w = torch.where(near_pi[:, None], theta[:, None] * axis, w)
-    return w
-
-
-def weighted_kabsch(P: torch.Tensor, Q: torch.Tensor, w: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-    """Batched weighted Kabsch: (R B,3,3, t B,3) minimising sum w |R P + t - Q|^2. P, Q: B,N,3; w: B,N >= 0."""
-    ws = w.sum(1, keepdim=True).clamp_min(1e-12)
-    cp, cq = (w[..., None] * P).sum(1) / ws, (w[..., None] * Q).sum(1) / ws
-    H = torch.einsum("bn,bni,bnj->bij", w, P - cp[:, None], Q - cq[:, None])
-    U, _, Vh = torch.linalg.svd(H)
-    d = torch.sign(torch.linalg.det(Vh.transpose(1, 2) @ U.transpose(1, 2)))
-    D = torch.diag_embed(torch.stack([torch.ones_like(d), torch.ones_like(d), d], -1))
-    R = Vh.transpose(1, 2) @ D @ U.transpose(1, 2)
-    return R, cq - (R @ cp[..., None])[..., 0]
 
 
 class FieldOutput(ABC):

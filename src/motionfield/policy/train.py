@@ -109,8 +109,7 @@ def rotation_errors(pred: torch.Tensor, label: torch.Tensor, mask: torch.Tensor,
     """(2,B) degrees: the angle between the rotations Kabsch fits to the predicted and the labeled motion of each
     frame's labeled pixels (both at the label's depth), and the label's own rotation angle. The field loss barely
     sees rotation; the closed loop executes it."""
-    from motionfield.estimator.motion_base import unproject_pixels
-    from motionfield.policy.model import rotation_angle, weighted_kabsch
+    from motionfield.geometry.batched import rotation_angle, unproject_pixels, weighted_kabsch
 
     B = pred.shape[0]
     P0 = unproject_pixels(label[:, 0].double(), K).reshape(B, 3, -1).transpose(1, 2)

@@ -722,6 +722,7 @@ policy:
   output: rigid
   rigid:
     rotation_unit_deg: 0.5
+    vertical_unit_deg: 0.0
     twist_weight: 1.0
     residual: false
   model:

@@ -23,7 +23,8 @@ horizon: 5                      # predict the motion horizon x label.stride fram
 output: rigid                   # field (every pixel's motion, the paper) | rigid (pooled SE(3) twist votes
                                 # evaluated at the predicted points; our addition, see policy/config.py)
 rigid:
-  rotation_unit_deg: 0.5        # rotation of one normalised twist unit
+  rotation_unit_deg: 0.5        # rotation of one normalised twist unit (about the horizontal axes: tilt)
+  vertical_unit_deg: 0.0        # ... about the world's vertical (yaw, from the videos' T_bc); 0 = rotation_unit_deg
   twist_weight: 1.0             # + this x masked Huber of the twist against the twist fitted to the label
   residual: false               # add the per-pixel motion head (non-rigid parts)
 model:                          # estimator.unet.UNet (appendix A: 48 base channels, 5 levels, dual head)

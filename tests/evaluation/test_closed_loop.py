@@ -134,6 +134,7 @@ def test_sim_segmenter_gives_an_empty_target_when_the_task_has_none():
 def test_act_holds_when_the_policy_cannot_see_the_object():
     class Blind:
         def predict(self, obs, seed=0):
+            Blind.seen_T_bc = obs.T_bc
             raise PolicyInputError("empty mask")
 
     class Obs:
@@ -148,6 +149,7 @@ def test_act_holds_when_the_policy_cannot_see_the_object():
     target, out, status = loop.act(Obs(), Obs.T_bg, np.random.default_rng(0), 0)
     assert status == "not_visible" and out is None
     np.testing.assert_array_equal(target, Obs.T_bg)
+    assert Blind.seen_T_bc is Obs.T_bc          # the policy is told the camera pose (which way is up)
 
 
 def test_action_agreement_of_a_motion_with_itself_and_its_opposite():

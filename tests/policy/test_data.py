@@ -58,6 +58,12 @@ def test_frameset_and_split(videos):
     fs = build_frameset(videos, CFG)
     assert len(fs) == 24 and fs.field.shape == (24, 4, 24, 32) and fs.K.shape == (24, 3, 3)
     assert fs.box.shape == (24, 4)
+    assert np.allclose(fs.up, [0.0, 0.0, 1.0])        # identity T_bc: the optical axis is up
+    from motionfield.geometry import make_T, so3_exp
+
+    R = so3_exp(np.array([0.9, -0.2, 0.4]))            # a camera turned in the world: up = R_bc^T z
+    tilted = build_frameset([replace(v, T_bc=make_T(R, np.array([0.1, 0.2, 0.3]))) for v in videos], CFG)
+    assert np.allclose(tilted.up, R.T @ np.array([0.0, 0.0, 1.0]))
     assert not (fs.field * ~fs.valid[:, None]).any()  # zero off the labels
     assert (fs.valid <= fs.mask_object).all()
     assert len(build_frameset(videos, replace(CFG, train=replace(CFG.train, min_valid_pixels=10_000)))) == 0

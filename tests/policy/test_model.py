@@ -5,7 +5,8 @@ import torch
 from motionfield.config import load
 from motionfield.policy.config import AugmentConfig
 from motionfield.policy.data import FrameBatcher, Normalizer, build_frameset
-from motionfield.policy.model import HEADS, OUTPUTS, PolicyModel, decode_field, encode_field, masked_huber, rigid_field
+from motionfield.policy.model import (HEADS, OUTPUTS, PolicyModel, decode_field, encode_field, masked_huber, rigid_field,
+                                     rotation_units)
 from tests.policy import fake
 
 
@@ -137,18 +138,60 @@ def test_rigid_field_is_the_se3_motion_about_the_centroid():
 TWIST = torch.tensor([[0.4, -0.3, 0.8, 1.5, -0.7, 2.0], [-1.0, 0.2, 0.1, -0.4, 0.9, 0.3]])
 
 
-def _rigid_label(setup):
+TILTED_UP = torch.tensor([[0.0, -0.8, 0.6], [0.6, 0.0, -0.8]], dtype=torch.float64)   # world up, camera frame
+
+
+def _rigid_label(setup, vertical_unit_deg=0.0, up=None):
     """A rigid-output model and a label x0 of two frames made by the known twists ``TWIST`` at the label's depth:
     (model's output, enc, batch, label depth x0, label x0)."""
+    from dataclasses import replace
+
     pcfg, fs, norm, b = setup
-    m = _model(pcfg, norm, head="gaussian", output="rigid")
+    m = _model(pcfg, norm, head="gaussian", output="rigid",
+               rigid=replace(pcfg.rigid, vertical_unit_deg=vertical_unit_deg))
     batch = b.batch(np.arange(2))
+    if up is not None:
+        batch.up = up
     enc = m.encode(batch)
     out = m.head.output
     depth = encode_field(batch.field, enc, norm)[:, :1]
     x0 = torch.cat([depth, rigid_field(TWIST, out._points(depth, enc), enc.mask, norm.motion_scale_m,
-                                       out.rotation_unit)], 1)
+                                       out.to_radians(enc))], 1)
     return out, enc, batch, depth, x0
+
+
+def test_rotation_units_scale_the_vertical_and_the_horizontal_parts_apart():
+    up = TILTED_UP
+    perp = torch.cross(up, torch.tensor([[1.0, 0, 0], [0, 1.0, 0]], dtype=torch.float64), dim=1)
+    perp = perp / perp.norm(dim=1, keepdim=True)
+    u, uv = np.deg2rad(0.5), np.deg2rad(10.0)
+    S, S_inv = rotation_units(up, u, uv), rotation_units(up, 1.0 / u, 1.0 / uv)
+    assert torch.allclose(S @ S_inv, torch.eye(3, dtype=torch.float64).expand(2, 3, 3), atol=1e-9)
+    w = 0.2 * up + 0.01 * perp                                                  # yaw 0.2 rad, tilt 0.01 rad
+    got = torch.einsum("bij,bj->bi", S, w)
+    assert torch.allclose(got, 0.2 / uv * up + 0.01 / u * perp, atol=1e-9)
+    assert torch.allclose(rotation_units(up, u, u), torch.eye(3, dtype=torch.float64) / u)   # one unit: isotropic
+
+
+@pytest.mark.parametrize("up", [None, TILTED_UP])
+def test_label_twist_in_vertical_units_recovers_the_twist(setup, up):
+    """With a separate vertical unit the same votes mean a different rotation, which depends on where up is, and
+    the twist loss's target is still the twist that made the label."""
+    from motionfield.geometry import kabsch, rotation_angle
+
+    out, enc, batch, depth, x0 = _rigid_label(setup, vertical_unit_deg=10.0, up=up)
+    got, ok = out.label_twist(x0, enc, batch.mask_object, depth)
+    assert ok.all() and torch.allclose(got, TWIST, atol=1e-4)
+    iso = _rigid_label(setup, up=up)[4]
+    assert (x0[:, 1:] - iso[:, 1:]).abs().max() > 0.1 * iso[:, 1:].abs().max()   # not the isotropic rotation
+    # the rotation about up is TWIST's vertical component x 10 deg (+ the horizontal part's own projection)
+    i, mk = 0, enc.mask[0, 0].bool().numpy()
+    P = out._points(depth, enc)[i].numpy()[:, mk].T
+    R = kabsch(P, P + x0[i, 1:].double().numpy()[:, mk].T * out.norm.motion_scale_m)[:3, :3]
+    w = TWIST[i, 3:].double()
+    upv = enc.up[i]
+    want = (np.deg2rad(0.5) * (w - (w @ upv) * upv) + np.deg2rad(10.0) * (w @ upv) * upv).norm()
+    assert np.degrees(rotation_angle(R)) == pytest.approx(np.degrees(want.item()), abs=1e-3)
 
 
 def test_label_twist_recovers_the_twist_of_a_rigid_label(setup):

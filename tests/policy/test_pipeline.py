@@ -87,6 +87,8 @@ def test_predict_rejects_bad_observations(trained):
         policy.predict(Observation(obs.rgb, obs.depth, np.zeros_like(obs.mask_object), obs.mask_target, obs.K))
     with pytest.raises(PolicyInputError, match="rgb"):
         policy.predict(Observation(obs.rgb[:10], obs.depth, obs.mask_object, obs.mask_target, obs.K))
+    with pytest.raises(PolicyInputError, match="T_bc"):
+        policy.predict(Observation(obs.rgb, obs.depth, obs.mask_object, obs.mask_target, obs.K, T_bc=np.eye(3)))
 
 
 def test_bad_checkpoint_and_missing_labels_name_the_file(tmp_path):

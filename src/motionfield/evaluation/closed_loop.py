@@ -343,7 +343,8 @@ class ClosedLoop:
         """
         self.last_motion = np.eye(4)
         mask_obj, mask_tgt = self.segmenter(obs)
-        pobs = PolicyObservation(rgb=obs.rgb, depth=obs.depth, mask_object=mask_obj, mask_target=mask_tgt, K=obs.K)
+        pobs = PolicyObservation(rgb=obs.rgb, depth=obs.depth, mask_object=mask_obj, mask_target=mask_tgt, K=obs.K,
+                                 T_bc=obs.T_bc)
         try:
             out = self.policy.predict(pobs, seed=sample_seed)
         except PolicyInputError:

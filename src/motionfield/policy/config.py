@@ -190,18 +190,27 @@ class RigidConfig:
 
     Attributes:
         rotation_unit_deg: the rotation of one normalised unit of ``w`` (the scale of the labels' rotation per
-            prediction; translation uses the motion unit).
+            prediction; translation uses the motion unit); with ``vertical_unit_deg`` the unit of the rotation
+            about the horizontal axes (tilt).
+        vertical_unit_deg: the unit of the rotation about the world's vertical axis (yaw), 0 = ``rotation_unit_deg``.
+            Why: a small unit keeps the noise of the labels' tilt out of the predictions, but the loss then treats
+            a task's yaw (tens of degrees per prediction, in a few segments of a demo) as outliers, and the
+            policy learns no yaw. The vertical comes from each video's camera pose ``T_bc`` (world z up); a video
+            without one (identity ``T_bc``) takes the camera's optical axis as vertical.
         twist_weight: weight of the masked-Huber loss on the twist (normalised units) against the label's twist,
             added to the field loss (0 = field loss only).
         residual: add the per-pixel motion head to the rigid field (non-rigid parts; false = exactly rigid).
     """
 
     rotation_unit_deg: float = 0.5
+    vertical_unit_deg: float = 0.0
     twist_weight: float = 1.0
     residual: bool = False
 
     def __post_init__(self) -> None:
         check(self.rotation_unit_deg > 0, "policy.rigid.rotation_unit_deg", self.rotation_unit_deg, "must be > 0")
+        check(self.vertical_unit_deg >= 0, "policy.rigid.vertical_unit_deg", self.vertical_unit_deg,
+              "must be >= 0 (0 = rotation_unit_deg)")
         check(self.twist_weight >= 0, "policy.rigid.twist_weight", self.twist_weight, "must be >= 0")
 
 

@@ -164,6 +164,7 @@ class FrameSet:
     Attributes:
         rgb: N,h,w,3 uint8. depth: N,h,w float32 m. mask_object, mask_target, valid: N,h,w bool.
         field: N,4,h,w float32 label [Z, dX, dY, dZ] m. K: N,3,3 of each frame's view (crop + resize).
+        up: N,3 float64 the world's up direction (z of the video's ``T_bc``) in the camera frame.
         box: N,4 the view box in the source frame. video: N index into ``names``. frame: N source frame index.
         names: V video names.
     """
@@ -175,6 +176,7 @@ class FrameSet:
     field: np.ndarray
     valid: np.ndarray
     K: np.ndarray
+    up: np.ndarray
     box: np.ndarray
     video: np.ndarray
     frame: np.ndarray
@@ -188,7 +190,16 @@ class FrameSet:
         return tuple(self.depth.shape[1:])
 
 
-_EMPTY_DTYPES = {"rgb": np.uint8, "depth": np.float32, "field": np.float32, "K": np.float64, "box": np.int64}
+_EMPTY_DTYPES = {"rgb": np.uint8, "depth": np.float32, "field": np.float32, "K": np.float64, "up": np.float64,
+                 "box": np.int64}
+
+
+def camera_up(T_bc: np.ndarray | None) -> np.ndarray:
+    """The world's up direction (base-frame z) in the camera frame of a camera at pose ``T_bc`` (4,4; None =
+    unknown = identity, so the optical axis)."""
+    if T_bc is None:
+        return np.array([0.0, 0.0, 1.0])
+    return np.asarray(T_bc, np.float64)[2, :3].copy()
 
 
 def build_frameset(videos: Sequence[LabeledVideo], cfg: PolicyConfig, stride: int = 1) -> FrameSet:
@@ -196,7 +207,7 @@ def build_frameset(videos: Sequence[LabeledVideo], cfg: PolicyConfig, stride: in
     object pixels at the policy resolution; the label of a frame is the motion over ``cfg.horizon`` label
     spans of ``stride`` frames (:func:`horizon_labels`)."""
     hw = (cfg.height, cfg.width)
-    keys = ("rgb", "depth", "mask_object", "mask_target", "field", "valid", "K", "box")
+    keys = ("rgb", "depth", "mask_object", "mask_target", "field", "valid", "K", "up", "box")
     cols: dict[str, list[np.ndarray]] = {k: [] for k in keys}
     vid, frm = [], []
     for vi, lv in enumerate(videos):
@@ -212,11 +223,12 @@ def build_frameset(videos: Sequence[LabeledVideo], cfg: PolicyConfig, stride: in
                 cols[k].append(obs[k])
             cols["field"].append(field * valid[None])
             cols["valid"].append(valid)
+            cols["up"].append(camera_up(lv.T_bc))
             cols["box"].append(np.asarray(box, np.int64))
             vid.append(vi)
             frm.append(int(lv.frame[t]))
     h, w = hw
-    shapes = {"rgb": (h, w, 3), "field": (4, h, w), "K": (3, 3), "box": (4,)}
+    shapes = {"rgb": (h, w, 3), "field": (4, h, w), "K": (3, 3), "up": (3,), "box": (4,)}
     arr = {k: np.stack(v) if v else np.zeros((0, *shapes.get(k, (h, w))), _EMPTY_DTYPES.get(k, bool))
            for k, v in cols.items()}
     return FrameSet(**arr, video=np.asarray(vid, np.int64), frame=np.asarray(frm, np.int64),
@@ -394,8 +406,8 @@ class Batch:
     """Model-ready tensors of B frames (policy resolution h,w).
 
     rgb: B,3,h,w float in [0,1]. depth: B,h,w m. mask_object, mask_target: B,h,w bool (possibly augmented).
-    imap: B,C,h,w intrinsics map. K: B,3,3 float64 intrinsics of the view. field: B,4,h,w label m (None at
-    inference). loss_mask: B,h,w bool = label validity on the (augmented) object mask (None at inference).
+    imap: B,C,h,w intrinsics map. K: B,3,3 float64 intrinsics of the view. up: B,3 float64 the world's up
+    direction in the camera frame (:func:`camera_up`). field: B,4,h,w label m (None at inference). loss_mask: B,h,w bool = label validity on the (augmented) object mask (None at inference).
     """
 
     rgb: torch.Tensor
@@ -404,6 +416,7 @@ class Batch:
     mask_target: torch.Tensor
     imap: torch.Tensor
     K: torch.Tensor
+    up: torch.Tensor
     field: torch.Tensor | None = None
     loss_mask: torch.Tensor | None = None
 
@@ -416,11 +429,12 @@ class Batch:
 
 
 def make_batch(rgb: np.ndarray, depth: np.ndarray, mask_object: np.ndarray, mask_target: np.ndarray,
-               imap: np.ndarray, K: np.ndarray, field: np.ndarray | None = None,
+               imap: np.ndarray, K: np.ndarray, up: np.ndarray, field: np.ndarray | None = None,
                valid: np.ndarray | None = None) -> Batch:
-    """Numpy frames (B,h,w,3 uint8 / B,h,w / B,C,h,w / B,3,3 / B,4,h,w) -> :class:`Batch`."""
+    """Numpy frames (B,h,w,3 uint8 / B,h,w / B,C,h,w / B,3,3 / B,3 / B,4,h,w) -> :class:`Batch`."""
     t = torch.from_numpy
     mo = t(np.ascontiguousarray(mask_object, dtype=bool))
+    up = np.reshape(np.asarray(up, np.float64), (-1, 3))
     return Batch(
         rgb=t(np.ascontiguousarray(rgb.transpose(0, 3, 1, 2))).float() / 255.0,
         depth=t(np.ascontiguousarray(depth, dtype=np.float32)),
@@ -428,6 +442,7 @@ def make_batch(rgb: np.ndarray, depth: np.ndarray, mask_object: np.ndarray, mask
         mask_target=t(np.ascontiguousarray(mask_target, dtype=bool)),
         imap=t(np.ascontiguousarray(imap, dtype=np.float32)),
         K=t(np.ascontiguousarray(np.reshape(K, (-1, 3, 3)), dtype=np.float64)),
+        up=t(np.ascontiguousarray(up / np.linalg.norm(up, axis=1, keepdims=True).clip(1e-12))),
         field=None if field is None else t(np.ascontiguousarray(field, dtype=np.float32)),
         loss_mask=None if valid is None else t(np.ascontiguousarray(valid, dtype=bool)) & mo,
     )
@@ -451,7 +466,7 @@ class FrameBatcher:
             for j, rng in enumerate(rngs):
                 rgb[j], mo[j], mt[j] = augment_frame(rgb[j], mo[j], mt[j], rng, augment)
         imap = intrinsics_channels(fs.K[idx], fs.hw, self.variant, self.f_ref)
-        return make_batch(rgb, fs.depth[idx], mo, mt, imap, fs.K[idx], fs.field[idx], fs.valid[idx])
+        return make_batch(rgb, fs.depth[idx], mo, mt, imap, fs.K[idx], fs.up[idx], fs.field[idx], fs.valid[idx])
 
     def train_batch(self, step: int, batch_size: int, rank: int, world: int, seed: int,
                     augment: AugmentConfig) -> Batch:

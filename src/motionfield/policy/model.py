@@ -20,7 +20,8 @@ Heads (registry ``HEADS``):
 Outputs (registry ``OUTPUTS``, ``policy.output``): how the U-Net's heads become x0.
 - ``field``: the depth and motion heads are x0 (the paper).
 - ``rigid``: a third head votes, at every object pixel, for one twist ``[v, w]`` of the object (v: translation
-  of its centroid in motion units, w: rotation vector in ``policy.rigid.rotation_unit_deg``); the masked mean of
+  of its centroid in motion units, w: rotation vector in ``policy.rigid.rotation_unit_deg``, about the world's
+  vertical in ``policy.rigid.vertical_unit_deg``); the masked mean of
   the votes, applied about the object's centroid to every pixel's predicted 3D point, is the motion (plus the
   motion head as a per-pixel residual with ``policy.rigid.residual``). The twist is also supervised directly:
   masked Huber against the twist a weighted Kabsch fits to the label (``policy.rigid.twist_weight``).
@@ -55,11 +56,12 @@ class Encoded:
 
     x: B,C,h,w observation channels. z_ref: B median object depth (m). base: B,1,h,w relative input depth
     (0 where not measured). mask: B,1,h,w float object mask (where the field lives). K: B,3,3 of the view.
+    up: B,3 float64 the world's up direction in the camera frame.
     """
 
     def __init__(self, x: torch.Tensor, z_ref: torch.Tensor, base: torch.Tensor, mask: torch.Tensor,
-                 K: torch.Tensor):
-        self.x, self.z_ref, self.base, self.mask, self.K = x, z_ref, base, mask, K
+                 K: torch.Tensor, up: torch.Tensor):
+        self.x, self.z_ref, self.base, self.mask, self.K, self.up = x, z_ref, base, mask, K, up
 
 
 def encode_obs(b: Batch, norm: Normalizer, clip: float) -> Encoded:
@@ -82,7 +84,7 @@ def encode_obs(b: Batch, norm: Normalizer, clip: float) -> Encoded:
                    mt[:, None].float(), absd[:, None, None, None].expand(-1, 1, *b.depth.shape[1:]),
                    b.imap.to(b.rgb.dtype)], dim=1)
     base = torch.where(mo & measured, rel, torch.zeros_like(rel))[:, None]
-    return Encoded(x=x, z_ref=z_ref, base=base, mask=mo[:, None].float(), K=b.K)
+    return Encoded(x=x, z_ref=z_ref, base=base, mask=mo[:, None].float(), K=b.K, up=b.up)
 
 
 def encode_field(field: torch.Tensor, enc: Encoded, norm: Normalizer) -> torch.Tensor:
@@ -119,21 +121,33 @@ def _masked_mean(x: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
     return (x * mask).sum(dim=(2, 3)) / mask.sum(dim=(2, 3)).clamp_min(1.0)
 
 
+def rotation_units(up: torch.Tensor, unit: float, vertical_unit: float) -> torch.Tensor:
+    """B,3,3 (float64) matrix ``S`` that takes a rotation vector in radians to normalised units: ``unit`` radians
+    per unit about the horizontal axes, ``vertical_unit`` about ``up`` (B,3 unit vectors in the camera frame):
+    ``S = I / unit + (1 / vertical_unit - 1 / unit) up up^T``; its inverse swaps the two."""
+    up = up.to(torch.float64)
+    eye = torch.eye(3, dtype=torch.float64, device=up.device).expand(up.shape[0], 3, 3)
+    return eye / unit + (1.0 / vertical_unit - 1.0 / unit) * up[:, :, None] * up[:, None, :]
+
+
 def rigid_field(twist: torch.Tensor, points: torch.Tensor, mask: torch.Tensor, motion_scale: float,
-                rotation_unit: float) -> torch.Tensor:
+                to_radians: torch.Tensor | float) -> torch.Tensor:
     """The motion (B,3,h,w, motion units) of every point under one SE(3) per object.
 
     Args:
         twist: B,6 ``[v, w]``: v the translation of the object's centroid in motion units, w the rotation vector
-            in units of ``rotation_unit`` radians. points: B,3,h,w camera points (m). mask: B,1,h,w object mask.
-        motion_scale: metres per motion unit.
-    Returns ``((R - I)(P - c) + v) / motion_scale``, R = exp(hat(w)), c the masked centroid; 0 off the mask.
+            in normalised units. points: B,3,h,w camera points (m). mask: B,1,h,w object mask.
+        motion_scale: metres per motion unit. to_radians: radians per unit of w, a number or B,3,3 matrices
+            (the inverse of :func:`rotation_units`).
+    Returns ``((R - I)(P - c) + v) / motion_scale``, R = exp(hat(w in radians)), c the masked centroid; 0 off the
+    mask.
     """
     dt = torch.float64
     P, m = points.to(dt), mask.to(dt)
     c = _masked_mean(P, m)[:, :, None, None]
-    R = torch.linalg.matrix_exp(hat(twist[:, 3:].to(dt) * rotation_unit)) - torch.eye(3, dtype=dt,
-                                                                                        device=twist.device)
+    w = twist[:, 3:].to(dt)
+    w = w * to_radians if isinstance(to_radians, float) else torch.einsum("bij,bj->bi", to_radians.to(dt), w)
+    R = torch.linalg.matrix_exp(hat(w)) - torch.eye(3, dtype=dt, device=twist.device)
     motion = torch.einsum("bij,bjhw->bihw", R, P - c) / motion_scale + twist[:, :3].to(dt)[:, :, None, None]
     return (motion * m).to(twist.dtype)
 
@@ -178,6 +192,15 @@ class RigidOutput(FieldOutput):
     def __init__(self, cfg: PolicyConfig, norm: Normalizer):
         super().__init__(cfg, norm)
         self.rotation_unit = math.radians(cfg.rigid.rotation_unit_deg)
+        self.vertical_unit = math.radians(cfg.rigid.vertical_unit_deg or cfg.rigid.rotation_unit_deg)
+
+    def to_units(self, enc: Encoded) -> torch.Tensor:
+        """B,3,3: rotation vector (radians, camera frame) -> normalised units (:func:`rotation_units`)."""
+        return rotation_units(enc.up, self.rotation_unit, self.vertical_unit)
+
+    def to_radians(self, enc: Encoded) -> torch.Tensor:
+        """B,3,3: normalised units -> rotation vector in radians (the inverse of :meth:`to_units`)."""
+        return rotation_units(enc.up, 1.0 / self.rotation_unit, 1.0 / self.vertical_unit)
 
     @property
     def heads(self) -> dict[str, int]:
@@ -195,7 +218,8 @@ class RigidOutput(FieldOutput):
     def __call__(self, raw, enc):
         depth = raw["depth"].float()
         twist = _masked_mean(raw["twist"].float(), enc.mask)
-        motion = rigid_field(twist, self._points(depth, enc), enc.mask, self.norm.motion_scale_m, self.rotation_unit)
+        motion = rigid_field(twist, self._points(depth, enc), enc.mask, self.norm.motion_scale_m,
+                             self.to_radians(enc))
         if self.cfg.rigid.residual:
             motion = motion + raw["motion"].float()
         return torch.cat([depth, motion], dim=1)
@@ -212,7 +236,8 @@ class RigidOutput(FieldOutput):
             R, t = weighted_kabsch(P0, P0 + M, w)
             c = _masked_mean(self._points(depth_x0, enc), enc.mask.double())
             v = (R @ c[..., None])[..., 0] + t - c
-            twist = torch.cat([v / self.norm.motion_scale_m, rotation_log(R) / self.rotation_unit], 1)
+            rot = torch.einsum("bij,bj->bi", self.to_units(enc), rotation_log(R))
+            twist = torch.cat([v / self.norm.motion_scale_m, rot], 1)
             return twist.float(), w.sum(1) >= 3
 
     def loss_terms(self, terms, raw, enc, x0, loss_mask):

@@ -21,7 +21,8 @@ from scipy import ndimage
 
 from motionfield.config import ConfigError
 from motionfield.policy.config import PolicyConfig
-from motionfield.policy.data import Normalizer, crop_observation, intrinsics_channels, make_batch, view_box
+from motionfield.policy.data import (Normalizer, camera_up, crop_observation, intrinsics_channels, make_batch,
+                                    view_box)
 from motionfield.policy.model import PolicyModel
 from motionfield.train_utils import CheckpointFileError, load_checkpoint, resolve_device
 
@@ -40,6 +41,8 @@ class Observation:
 
     rgb: H,W,3 uint8. depth: H,W float32 metres (0 = no measurement). mask_object: H,W bool, the manipulated
     object. mask_target: H,W bool, the task's target (all False when the task has none). K: 3,3 intrinsics.
+    T_bc: 4,4 camera pose in the robot base (world, z up) frame; None = unknown (the labels' identity: only
+    ``policy.rigid.vertical_unit_deg`` uses it, to know which way is up).
     """
 
     rgb: np.ndarray
@@ -47,12 +50,16 @@ class Observation:
     mask_object: np.ndarray
     mask_target: np.ndarray
     K: np.ndarray
+    T_bc: np.ndarray | None = None
 
     def validate(self) -> None:
         if np.ndim(self.depth) != 2:
             raise PolicyInputError(f"observation depth must be (H, W), got {np.shape(self.depth)}")
         H, W = np.shape(self.depth)
-        for name, shape in (("rgb", (H, W, 3)), ("mask_object", (H, W)), ("mask_target", (H, W)), ("K", (3, 3))):
+        for name, shape in (("rgb", (H, W, 3)), ("mask_object", (H, W)), ("mask_target", (H, W)), ("K", (3, 3)),
+                            ("T_bc", (4, 4))):
+            if name == "T_bc" and self.T_bc is None:
+                continue
             if np.shape(getattr(self, name)) != shape:
                 raise PolicyInputError(f"observation {name} has shape {np.shape(getattr(self, name))}, "
                                        f"expected {shape}")
@@ -144,8 +151,8 @@ class Policy:
             raise PolicyInputError(f"object mask ({int(mask.sum())} px) vanishes in the policy's view "
                                    f"{self.hw} of box {box}")
         batch = make_batch(small["rgb"][None], small["depth"][None], small["mask_object"][None],
-                           small["mask_target"][None], self._imap(small["K"]), small["K"][None]
-                           ).to(self.model.device)
+                           small["mask_target"][None], self._imap(small["K"]), small["K"][None],
+                           camera_up(obs.T_bc)).to(self.model.device)
         g = torch.Generator().manual_seed(int(seed))
         f = self.model.predict(batch, g)[0].float().cpu().numpy()
         return PolicyOutput(field=field_to_image(f, small["mask_object"], box, mask), mask=mask.copy())

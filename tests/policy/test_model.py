@@ -244,9 +244,23 @@ def test_validation_rotation_error_is_the_angle_between_the_fitted_rotations():
                                              mask, 1.0, unit)], 1)
     pred = torch.cat([z[:, None], rigid_field(torch.tensor([[0.0, 1, 0, 0, 0, 5.0], [1.0, 0, 0, 0, 0, 3.0]],
                                                            dtype=torch.float64), P, mask, 1.0, unit)], 1)
-    err, label_rot = rotation_errors(pred, lab, mask[:, 0].bool(), K)
+    up = torch.tensor([[0.0, 0.0, 1.0], [0.0, 0.0, -1.0]], dtype=torch.float64)
+    err, label_rot, label_yaw, pred_yaw = rotation_errors(pred, lab, mask[:, 0].bool(), K, up)
     assert torch.allclose(label_rot, torch.tensor([3.0, 3.0], dtype=torch.float64), atol=1e-6)
     assert torch.allclose(err, torch.tensor([2.0, 0.0], dtype=torch.float64), atol=1e-4)   # arccos near 0
+    assert torch.allclose(label_yaw, torch.tensor([3.0, -3.0], dtype=torch.float64), atol=1e-6)  # signed about up
+    assert torch.allclose(pred_yaw, torch.tensor([5.0, -3.0], dtype=torch.float64), atol=1e-6)
+
+
+def test_yaw_metrics_on_the_yawing_frames():
+    from motionfield.policy.train import yaw_metrics
+
+    lab = torch.tensor([20.0, -10.0, 1.0, 0.5], dtype=torch.float64)
+    m = yaw_metrics(lab, torch.tensor([10.0, -5.0, 30.0, -30.0], dtype=torch.float64))    # half, on 2 frames
+    assert m["val/yawing_frames"] == 2 and m["val/yaw_gain"] == pytest.approx(0.5)
+    assert m["val/yaw_err_deg"] == pytest.approx(7.5)
+    assert yaw_metrics(lab, -lab)["val/yaw_gain"] == pytest.approx(-1.0)                  # the wrong way
+    assert yaw_metrics(lab[2:], lab[2:]) == {"val/yawing_frames": 0.0}
 
 
 def test_rotation_log_inverts_the_exponential_up_to_pi():

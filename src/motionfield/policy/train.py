@@ -22,6 +22,8 @@ from motionfield.train_utils import EMA, DistInfo, ResumeStore, all_reduce_mean,
 
 #: Validation frames whose labeled mean motion exceeds this (mm) count for ``val/direction_cos``.
 MOVING_MM = 1.0
+#: Validation frames whose label turns more than this (deg) about the vertical count for ``val/yaw_gain``.
+YAWING_DEG = 3.0
 
 
 @dataclass
@@ -70,7 +72,8 @@ def validate(model: PolicyModel, batcher: FrameBatcher, indices: np.ndarray, bat
     motion_epe (mean / median of |F_motion - label|), depth_mae, zero_motion_epe (predicting no motion).
     direction_cos: mean over frames whose label moves the object by more than ``MOVING_MM`` on average of the
     cosine between the predicted and the labeled mean motion (what steers the closed loop); on the same frames
-    rotation_err_deg / label_rotation_deg: median of :func:`rotation_errors`."""
+    rotation_err_deg / label_rotation_deg: median of :func:`rotation_errors`; yawing_frames / yaw_gain /
+    yaw_err_deg: :func:`yaw_metrics`."""
     was = model.training
     model.eval()
     epe, dep, zero, preds, cos, rot = [], [], [], [], [], []
@@ -88,7 +91,7 @@ def validate(model: PolicyModel, batcher: FrameBatcher, indices: np.ndarray, bat
             mean_gt, mean_pr = (b.field[:, 1:] * mf).sum(dim=(2, 3)) / n, (pred[:, 1:] * mf).sum(dim=(2, 3)) / n
             moving = torch.linalg.vector_norm(mean_gt, dim=1) > MOVING_MM / 1000.0
             cos.append(torch.nn.functional.cosine_similarity(mean_pr, mean_gt, dim=1, eps=1e-9)[moving].cpu())
-            rot.append(rotation_errors(pred, b.field, m, b.K)[:, moving].cpu())
+            rot.append(rotation_errors(pred, b.field, m, b.K, b.up)[:, moving].cpu())
             preds.append(pred.cpu().numpy())
     finally:
         model.train(was)
@@ -101,22 +104,38 @@ def validate(model: PolicyModel, batcher: FrameBatcher, indices: np.ndarray, bat
     if c.numel():
         r = torch.cat(rot, dim=1).double()
         metrics.update({"val/direction_cos": float(c.mean()), "val/rotation_err_deg": float(r[0].median()),
-                        "val/label_rotation_deg": float(r[1].median())})
+                        "val/label_rotation_deg": float(r[1].median()), **yaw_metrics(r[2], r[3])})
     return metrics, np.concatenate(preds)
 
 
-def rotation_errors(pred: torch.Tensor, label: torch.Tensor, mask: torch.Tensor, K: torch.Tensor) -> torch.Tensor:
-    """(2,B) degrees: the angle between the rotations Kabsch fits to the predicted and the labeled motion of each
-    frame's labeled pixels (both at the label's depth), and the label's own rotation angle. The field loss barely
+def rotation_errors(pred: torch.Tensor, label: torch.Tensor, mask: torch.Tensor, K: torch.Tensor,
+                    up: torch.Tensor) -> torch.Tensor:
+    """(4,B) degrees: the angle between the rotations Kabsch fits to the predicted and the labeled motion of each
+    frame's labeled pixels (both at the label's depth), the label's own rotation angle, and the labeled and the
+    predicted rotation about the world's vertical ``up`` (B,3, camera frame; signed yaw). The field loss barely
     sees rotation; the closed loop executes it."""
-    from motionfield.geometry.batched import rotation_angle, unproject_pixels, weighted_kabsch
+    from motionfield.geometry.batched import rotation_angle, rotation_log, unproject_pixels, weighted_kabsch
 
     B = pred.shape[0]
     P0 = unproject_pixels(label[:, 0].double(), K).reshape(B, 3, -1).transpose(1, 2)
     w = mask.reshape(B, -1).double()
     R_p, _ = weighted_kabsch(P0, P0 + pred[:, 1:].double().reshape(B, 3, -1).transpose(1, 2), w)
     R_l, _ = weighted_kabsch(P0, P0 + label[:, 1:].double().reshape(B, 3, -1).transpose(1, 2), w)
-    return torch.rad2deg(torch.stack([rotation_angle(R_p @ R_l.transpose(1, 2)), rotation_angle(R_l)]))
+    up = up.double()
+    return torch.rad2deg(torch.stack([rotation_angle(R_p @ R_l.transpose(1, 2)), rotation_angle(R_l),
+                                      (rotation_log(R_l) * up).sum(1), (rotation_log(R_p) * up).sum(1)]))
+
+
+def yaw_metrics(label_yaw: torch.Tensor, pred_yaw: torch.Tensor) -> dict[str, float]:
+    """On the frames whose label turns about the vertical by more than ``YAWING_DEG``: how many, the least-squares
+    gain of the predicted on the labeled yaw (1 = right amount, 0 = none, < 0 = the wrong way) and the mean absolute
+    yaw error (deg). Empty when no frame yaws."""
+    big = label_yaw.abs() > YAWING_DEG
+    if not big.any():
+        return {"val/yawing_frames": 0.0}
+    lab, pr = label_yaw[big], pred_yaw[big]
+    return {"val/yawing_frames": float(big.sum()), "val/yaw_gain": float((pr * lab).sum() / (lab * lab).sum()),
+            "val/yaw_err_deg": float((pr - lab).abs().mean())}
 
 
 def _resume_state(step: int, model: PolicyModel, opt, sched, ema: EMA) -> dict[str, Any]:

@@ -5,8 +5,8 @@ import torch
 from motionfield.config import load
 from motionfield.policy.config import AugmentConfig
 from motionfield.policy.data import FrameBatcher, Normalizer, build_frameset
-from motionfield.policy.model import (HEADS, OUTPUTS, PolicyModel, decode_field, encode_field, masked_huber, rigid_field,
-                                     rotation_units)
+from motionfield.policy.model import (HEADS, OUTPUTS, PolicyModel, decode_field, encode_field, masked_huber,
+                                     rigid_field, rotation_units)
 from tests.policy import fake
 
 

@@ -146,3 +146,29 @@ def test_variant_writes_its_own_folder_with_its_config(tmp_path):
                                                  "policy.train.figures": 0}), root=tmp_path)
     p = Policy.load(tmp_path / "models" / "policy" / TASK / LABELER / "diffusion-no_masked_noise")
     assert p.cfg.diffusion.masked_noise is False and p.meta["variant"] == "no_masked_noise"
+
+
+def test_a_policy_with_a_vertical_unit_turns_about_the_observations_up():
+    """A rigid policy with ``vertical_unit_deg`` needs the camera pose and its prediction depends on it."""
+    from dataclasses import replace
+
+    from motionfield.config import load
+    from motionfield.geometry import make_T, so3_exp
+    from motionfield.policy.data import Normalizer, build_frameset
+    from motionfield.policy.model import PolicyModel
+
+    pcfg = load(preset="smoke").policy
+    pcfg = replace(pcfg, head="gaussian", output="rigid", rigid=replace(pcfg.rigid, vertical_unit_deg=20.0))
+    torch.manual_seed(0)
+    policy = Policy(PolicyModel(pcfg, Normalizer.fit(build_frameset([fake.make_video("ep", 0, 2)], pcfg), pcfg.norm)))
+    obs = _obs(fake.make_video("test", 97, frames=1))
+    with pytest.raises(PolicyInputError, match="T_bc"):
+        policy.predict(obs)
+    a = policy.predict(replace(obs, T_bc=np.eye(4))).field
+    b = policy.predict(replace(obs, T_bc=make_T(so3_exp(np.array([1.2, 0.0, 0.0])), np.zeros(3)))).field
+    np.testing.assert_array_equal(a[0], b[0])                     # the same depth
+    assert np.abs(a[1:] - b[1:]).max() > 1e-4                     # another vertical: another rotation
+    bad = np.eye(4)
+    bad[3, 0] = 1.0
+    with pytest.raises(PolicyInputError, match="rigid transform"):
+        policy.predict(replace(obs, T_bc=bad))

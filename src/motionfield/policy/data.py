@@ -407,7 +407,8 @@ class Batch:
 
     rgb: B,3,h,w float in [0,1]. depth: B,h,w m. mask_object, mask_target: B,h,w bool (possibly augmented).
     imap: B,C,h,w intrinsics map. K: B,3,3 float64 intrinsics of the view. up: B,3 float64 the world's up
-    direction in the camera frame (:func:`camera_up`). field: B,4,h,w label m (None at inference). loss_mask: B,h,w bool = label validity on the (augmented) object mask (None at inference).
+    direction in the camera frame (:func:`camera_up`). field: B,4,h,w label m (None at inference).
+    loss_mask: B,h,w bool = label validity on the (augmented) object mask (None at inference).
     """
 
     rgb: torch.Tensor

@@ -122,9 +122,10 @@ def _masked_mean(x: torch.Tensor, mask: torch.Tensor) -> torch.Tensor:
 
 
 def rotation_units(up: torch.Tensor, unit: float, vertical_unit: float) -> torch.Tensor:
-    """B,3,3 (float64) matrix ``S`` that takes a rotation vector in radians to normalised units: ``unit`` radians
-    per unit about the horizontal axes, ``vertical_unit`` about ``up`` (B,3 unit vectors in the camera frame):
-    ``S = I / unit + (1 / vertical_unit - 1 / unit) up up^T``; its inverse swaps the two."""
+    """B,3,3 (float64) matrix ``S`` that takes a rotation vector in radians to normalised units: it divides the
+    part about the horizontal axes by ``unit`` (radians per unit) and the part about ``up`` (B,3 unit vectors in the
+    camera frame) by ``vertical_unit``: ``S = I / unit + (1 / vertical_unit - 1 / unit) up up^T``. Its inverse is
+    ``rotation_units(up, 1 / unit, 1 / vertical_unit)``."""
     up = up.to(torch.float64)
     eye = torch.eye(3, dtype=torch.float64, device=up.device).expand(up.shape[0], 3, 3)
     return eye / unit + (1.0 / vertical_unit - 1.0 / unit) * up[:, :, None] * up[:, None, :]
@@ -146,7 +147,10 @@ def rigid_field(twist: torch.Tensor, points: torch.Tensor, mask: torch.Tensor, m
     P, m = points.to(dt), mask.to(dt)
     c = _masked_mean(P, m)[:, :, None, None]
     w = twist[:, 3:].to(dt)
-    w = w * to_radians if isinstance(to_radians, float) else torch.einsum("bij,bj->bi", to_radians.to(dt), w)
+    if isinstance(to_radians, torch.Tensor):
+        w = torch.einsum("bij,bj->bi", to_radians.to(dt), w)
+    else:
+        w = w * float(to_radians)
     R = torch.linalg.matrix_exp(hat(w)) - torch.eye(3, dtype=dt, device=twist.device)
     motion = torch.einsum("bij,bjhw->bihw", R, P - c) / motion_scale + twist[:, :3].to(dt)[:, :, None, None]
     return (motion * m).to(twist.dtype)

@@ -73,10 +73,11 @@ def validate(model: PolicyModel, batcher: FrameBatcher, indices: np.ndarray, bat
     direction_cos: mean over frames whose label moves the object by more than ``MOVING_MM`` on average of the
     cosine between the predicted and the labeled mean motion (what steers the closed loop); on the same frames
     rotation_err_deg / label_rotation_deg: median of :func:`rotation_errors`; yawing_frames / yaw_gain /
-    yaw_err_deg: :func:`yaw_metrics`."""
+    yaw_err_deg: :func:`yaw_metrics` over every frame with at least 3 labeled pixels (a turn in place hardly moves
+    the centroid)."""
     was = model.training
     model.eval()
-    epe, dep, zero, preds, cos, rot = [], [], [], [], [], []
+    epe, dep, zero, preds, cos, rot, yaw = [], [], [], [], [], [], []
     dev = model.device
     try:
         for i, s in enumerate(range(0, len(indices), batch_size)):
@@ -91,7 +92,9 @@ def validate(model: PolicyModel, batcher: FrameBatcher, indices: np.ndarray, bat
             mean_gt, mean_pr = (b.field[:, 1:] * mf).sum(dim=(2, 3)) / n, (pred[:, 1:] * mf).sum(dim=(2, 3)) / n
             moving = torch.linalg.vector_norm(mean_gt, dim=1) > MOVING_MM / 1000.0
             cos.append(torch.nn.functional.cosine_similarity(mean_pr, mean_gt, dim=1, eps=1e-9)[moving].cpu())
-            rot.append(rotation_errors(pred, b.field, m, b.K, b.up)[:, moving].cpu())
+            r = rotation_errors(pred, b.field, m, b.K, b.up)
+            rot.append(r[:2, moving].cpu())
+            yaw.append(r[2:, m.sum(dim=(1, 2)) >= 3].cpu())
             preds.append(pred.cpu().numpy())
     finally:
         model.train(was)
@@ -104,7 +107,9 @@ def validate(model: PolicyModel, batcher: FrameBatcher, indices: np.ndarray, bat
     if c.numel():
         r = torch.cat(rot, dim=1).double()
         metrics.update({"val/direction_cos": float(c.mean()), "val/rotation_err_deg": float(r[0].median()),
-                        "val/label_rotation_deg": float(r[1].median()), **yaw_metrics(r[2], r[3])})
+                        "val/label_rotation_deg": float(r[1].median())})
+    y = torch.cat(yaw, dim=1).double()
+    metrics.update(yaw_metrics(y[0], y[1]))
     return metrics, np.concatenate(preds)
 
 

@@ -720,6 +720,7 @@ policy:
   intrinsics_map: full
   horizon: 5
   output: rigid
+  seed: -1
   rigid:
     rotation_unit_deg: 0.5
     vertical_unit_deg: 0.0

@@ -22,6 +22,7 @@ intrinsics_map: full            # full | coords | inv_focal | none
 horizon: 5                      # predict the motion horizon x label.stride frames ahead (labels composed)
 output: rigid                   # field (every pixel's motion, the paper) | rigid (pooled SE(3) twist votes
                                 # evaluated at the predicted points; our addition, see policy/config.py)
+seed: -1                        # training seed (init, batches, augmentation, val split); -1 = run.seed
 rigid:
   rotation_unit_deg: 0.5        # rotation of one normalised twist unit (about the horizontal axes: tilt)
   vertical_unit_deg: 0.0        # ... about the world's vertical (yaw, from the videos' T_bc); 0 = rotation_unit_deg

@@ -172,3 +172,18 @@ def test_a_policy_with_a_vertical_unit_turns_about_the_observations_up():
     bad[3, 0] = 1.0
     with pytest.raises(PolicyInputError, match="rigid transform"):
         policy.predict(replace(obs, T_bc=bad))
+
+
+def test_policy_seed_stands_in_for_the_run_seed(tmp_path):
+    """``policy.seed`` trains exactly what ``run.seed`` of that value trains (and is recorded); -1 = run.seed."""
+    fake.write_dataset(tmp_path, TASK, LABELER, videos=3, frames=4)
+    ov = {"policy.head": "gaussian", "policy.optim.steps": 3, "policy.train.figures": 0}
+    folder = tmp_path / "models" / "policy" / TASK / LABELER / "gaussian-full"
+    weights = []
+    for extra in ({"policy.seed": 5}, {"run.seed": 5}, {}):
+        run_stage("train_policy", run, _overrides(**ov, **extra), root=tmp_path)
+        p = Policy.load(folder)
+        weights.append(p.model.state_dict())
+        assert p.meta["seed"] == (5 if extra else 0)
+    assert all(torch.equal(weights[0][k], weights[1][k]) for k in weights[0])
+    assert not all(torch.equal(weights[0][k], weights[2][k]) for k in weights[0])

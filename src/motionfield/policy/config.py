@@ -285,6 +285,9 @@ class PolicyConfig:
             predicted 3D point, is the motion field (see :class:`RigidConfig`). Needs
             ``diffusion.prediction=sample`` (x0).
         rigid: settings of ``output=rigid``.
+        seed: the training seed (initialisation, batch order, augmentation, validation split); -1 = ``run.seed``.
+            ``dvc exp run -S policy.seed=N`` retrains and re-evaluates only the policies, on the same data, labels
+            and held-out episodes: the way to tell a method's effect from its training-seed spread.
     """
 
     task: str = "rotate"
@@ -307,6 +310,7 @@ class PolicyConfig:
     horizon: int = 5
     output: str = "rigid"
     rigid: RigidConfig = field(default_factory=lambda: RigidConfig())
+    seed: int = -1
     model: UNetConfig = field(default_factory=lambda: UNetConfig(base_channels=8, channel_mults=[1, 2, 4, 8, 8]))
     diffusion: DiffusionConfig = field(default_factory=DiffusionConfig)
     augment: AugmentConfig = field(default_factory=AugmentConfig)
@@ -328,6 +332,7 @@ class PolicyConfig:
         check(self.intrinsics_map in INTRINSICS_VARIANTS, "policy.intrinsics_map", self.intrinsics_map,
               f"must be one of {list(INTRINSICS_VARIANTS)}")
         check(self.horizon >= 1, "policy.horizon", self.horizon, "must be >= 1 (label spans composed)")
+        check(self.seed >= -1, "policy.seed", self.seed, "must be >= 0, or -1 (= run.seed)")
         check(self.output in OUTPUT_NAMES, "policy.output", self.output, f"must be one of {list(OUTPUT_NAMES)}")
         check(self.output != "rigid" or self.head != "diffusion" or self.diffusion.prediction == "sample",
               "policy.output", self.output, "rigid needs policy.diffusion.prediction=sample (the head outputs x0)")

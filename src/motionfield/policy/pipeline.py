@@ -70,7 +70,7 @@ def _content_config(pcfg: PolicyConfig) -> dict[str, Any]:
 def run(cfg: Any, ctx: StageContext, hooks: TrainHooks | None = None) -> dict[str, float]:
     """Train one policy (see module docstring); returns the metrics logged for the run."""
     pcfg = cfg.policy.effective()
-    seed = int(cfg.run.seed)
+    seed = pcfg.seed if pcfg.seed >= 0 else int(cfg.run.seed)
     dist = init_distributed(cfg.run.device)
     torch.manual_seed(seed)
     root = ctx.inp(pcfg.labels_path())
@@ -93,21 +93,23 @@ def run(cfg: Any, ctx: StageContext, hooks: TrainHooks | None = None) -> dict[st
     metrics = {"train/steps": float(out.steps), "train/wall_s": out.wall_s, "train/frames": float(len(train_fs)),
                "val/videos": float(len(val_fs.names)), **out.val}
     if dist.is_main:
-        _write_outputs(ctx, cfg, pcfg, out, metrics, manifest, train_fs, val_fs, val_idx)
+        _write_outputs(ctx, cfg, pcfg, out, metrics, manifest, train_fs, val_fs, val_idx, seed)
         store.clear()
     barrier(dist)
     return metrics if dist.is_main else {}
 
 
 def _write_outputs(ctx: StageContext, cfg: Any, pcfg: PolicyConfig, out: TrainOutcome, metrics: dict[str, float],
-                   manifest: dict[str, Any], train_fs: FrameSet, val_fs: FrameSet, val_idx: np.ndarray) -> None:
+                   manifest: dict[str, Any], train_fs: FrameSet, val_fs: FrameSet, val_idx: np.ndarray,
+                   seed: int) -> None:
     """``policy.pt`` + ``metrics.json`` into the model folder (atomically, as one folder); prediction picture."""
     model = out.ema.module
     stride = int(manifest.get("stride", 1))
     meta = {"task": pcfg.task, "labeler": pcfg.labeler, "head": pcfg.head, "variant": pcfg.variant,
             "train_videos": list(train_fs.names), "val_videos": list(val_fs.names), "steps": out.steps,
             "labels_manifest": hashlib.sha256(json.dumps(manifest, sort_keys=True).encode()).hexdigest()[:16],
-            "parameters": num_parameters(model), "label_stride": stride, "horizon_frames": stride * pcfg.horizon}
+            "parameters": num_parameters(model), "label_stride": stride, "horizon_frames": stride * pcfg.horizon,
+            "seed": seed}
     ckpt = checkpoint_dict(model, model.state_dict(), to_dict(cfg), meta)
     with atomic_path(ctx.out(pcfg.model_dir()), is_dir=True) as tmp:
         tmp.mkdir(parents=True, exist_ok=True)

@@ -34,6 +34,7 @@ def _episode(seed, success, steps=30):
     return EpisodeResult(seed=seed, success=success, steps=steps, steps_to_success=steps if success else None,
                          step_limit=60, path_dev_mean_m=0.004, path_dev_max_m=0.01, final_goal_error_m=0.002,
                          holds=1, compute_s=[0.05] * steps, sim_s=[0.03] * steps,
+                         progress=1.0 if success else 0.25,
                          task_metrics={"success": float(success), "yaw_err_deg": 5.0 if success else 40.0 + seed % 7})
 
 
@@ -87,6 +88,9 @@ def test_report_renders_tables_plots_and_dvc_metrics(tmp_path):
     # where the episodes end: rotate / direct has 1 success of 5, so the median yaw error is a failure's
     row = next(r for r in md.splitlines() if r.startswith("| rotate | label of direct | yaw_err_deg"))
     assert float(row.split("yaw_err_deg ")[1].split(" ")[0]) >= 40
+    # path following: rotate / ours reached the path's end in 4 of 5 episodes, a quarter of it in the fifth
+    row = next(r for r in md.splitlines() if r.startswith("| rotate | label of ours | 80% |"))
+    assert row.split(" | ")[3] == f"{(4 + 0.25) / 5:.2f}" and "| path progress |" in md
     for name in ("success", "ablation", "estimator"):
         assert (tmp_path / "reports" / "plots" / f"{name}.png").stat().st_size > 1000
         assert f"plots/{name}.png" in md

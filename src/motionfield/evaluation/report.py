@@ -4,7 +4,7 @@ Tables (paper layout):
 - success rate per task and method with 95% Wilson intervals, and the mean over tasks (Figure 6 right);
 - the policy ablation on the fine-grained tasks (Table 2: w/o diffusion, w/o diffusion masking, w/o mask
   augmentation, full);
-- path deviation from the demonstrations, steps to success and control rate per task and method;
+- path progress and deviation from the demonstrations, steps to success and control rate per task and method;
 - the estimator evaluation (waving set, translation MSE and rotation error, estimator vs direct) when
   ``metrics/estimator.json`` exists.
 
@@ -163,12 +163,14 @@ def detail_table(ev: Evaluations, methods: list[str]) -> list[str]:
             r = ev.get(t, m)
             if r is None:
                 continue
-            rows.append([t, ev.labels.get(m, m), _pct(r["success_rate"]), _num(r.get("path_deviation_mm")),
-                         _num(r.get("final_goal_error_mm")), _num(r.get("steps_to_success")),
-                         _num(r.get("control_rate_hz")), _num(r.get("loop_rate_hz")), _pct(r.get("hold_fraction")),
-                         _num(r.get("action_cosine"), "{:.2f}"), _num(r.get("action_gain"), "{:.2f}")])
-    return _table(["task", "method", "success", "path dev. (mm)", "final goal err. (mm)", "steps to success",
-                   "control rate (Hz)", "loop rate (Hz)", "holds", "action cos", "action gain"], rows)
+            rows.append([t, ev.labels.get(m, m), _pct(r["success_rate"]), _num(r.get("path_progress"), "{:.2f}"),
+                         _num(r.get("path_deviation_mm")), _num(r.get("final_goal_error_mm")),
+                         _num(r.get("steps_to_success")), _num(r.get("control_rate_hz")), _num(r.get("loop_rate_hz")),
+                         _pct(r.get("hold_fraction")), _num(r.get("action_cosine"), "{:.2f}"),
+                         _num(r.get("action_gain"), "{:.2f}")])
+    return _table(["task", "method", "success", "path progress", "path dev. (mm)", "final goal err. (mm)",
+                   "steps to success", "control rate (Hz)", "loop rate (Hz)", "holds", "action cos", "action gain"],
+                  rows)
 
 
 def final_state_table(ev: Evaluations, methods: list[str]) -> list[str]:
@@ -329,7 +331,9 @@ def render_markdown(ev: Evaluations, rc: ReportConfig, est: dict[str, Any] | Non
         lines += ["", f"![ablation]({plots['ablation']})"]
     lines += ["", "## Path following and control rate", ""]
     lines += detail_table(ev, ev.methods) if ev.tasks else ["_No evaluations found._"]
-    lines += ["", "Path deviation: mean distance of the object to the demonstrated path of the episode's layout. "
+    lines += ["", "Path progress: the fraction of the demonstrated path the object got to (mean over episodes; "
+              "1 = the path's end). Path deviation: mean distance of the object to the demonstrated path of the "
+              "episode's layout. "
               "Control rate: 1 / controller compute per step (segmentation + policy + RANSAC/Kabsch + target); "
               "loop rate includes simulation and rendering. Action cos / gain: the commanded object motion against the "
               "ground-truth motion towards the demonstrated path (direction cosine of the object centre's "

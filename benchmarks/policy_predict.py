@@ -1,7 +1,8 @@
 """``Policy.predict`` latency on CPU for both heads (the closed loop calls it once per control step).
 
-Builds each head's policy (both outputs, ``policy.output``) with the preset's architecture (weights random: latency does not depend on them) and
-a synthetic 160x120 segmented RGBD observation, then times ``predict`` (resize, network(s), map back).
+Builds each head's policy (both outputs, ``policy.output``) with the preset's architecture (weights random:
+latency does not depend on them) and a synthetic 160x120 segmented RGBD observation, then times ``predict``
+(resize, network(s), map back).
 Baseline in the same run: one bare U-Net forward of the Gaussian head at the policy resolution.
 
     python benchmarks/policy_predict.py [--preset tiny] [--calls 30] [--threads 2]
@@ -75,6 +76,7 @@ def main() -> None:
         print(f"predict_{head}_{output}_latency: {sec * 1e3:.2f} ms")
     for (head, output), sec in ((k, v) for k, v in results.items() if k != "unet"):
         print(f"predict_{head}_{output}_rate: {1.0 / sec:.1f} Hz")
+
 
 if __name__ == "__main__":
     main()

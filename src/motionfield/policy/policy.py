@@ -56,10 +56,10 @@ class Observation:
         if np.ndim(self.depth) != 2:
             raise PolicyInputError(f"observation depth must be (H, W), got {np.shape(self.depth)}")
         H, W = np.shape(self.depth)
-        for name, shape in (("rgb", (H, W, 3)), ("mask_object", (H, W)), ("mask_target", (H, W)), ("K", (3, 3)),
-                            ("T_bc", (4, 4))):
-            if name == "T_bc" and self.T_bc is None:
-                continue
+        shapes = {"rgb": (H, W, 3), "mask_object": (H, W), "mask_target": (H, W), "K": (3, 3)}
+        if self.T_bc is not None:
+            shapes["T_bc"] = (4, 4)
+        for name, shape in shapes.items():
             if np.shape(getattr(self, name)) != shape:
                 raise PolicyInputError(f"observation {name} has shape {np.shape(getattr(self, name))}, "
                                        f"expected {shape}")

@@ -335,6 +335,7 @@ estimator:
   loss:
     alpha: 3.0
     huber_delta: 1.0
+    base_alpha: 1.0
   optim:
     lr: 0.003
     weight_decay: 0.01
@@ -526,6 +527,11 @@ estimator:
       width_px:
       - 8.0
       - 40.0
+    track_end_depth:
+      enabled: true
+      bg_shift_m:
+      - 0.01
+      - 0.3
 label:
   task: rotate
   videos: ''

@@ -17,10 +17,12 @@ norm:
   flow_px_unit: 0.25
   input_clip: 50.0
   default_depth_m: 0.5
-  motion_base: rigid         # residual on a robust SE(3) fit of the lifted tracks (motionfield.estimator.motion_base)
+  motion_base: rigid         # residual on a robust SE(3) fit of the lifted tracks (motionfield.estimator.motion_base;
+                             # learned_rigid: the fit's track weights come from the network)
 loss:
   alpha: 3.0
   huber_delta: 1.0
+  base_alpha: 1.0            # learned_rigid only: + this x the motion loss of the learnt rigid base alone
 optim:
   lr: 0.003
   weight_decay: 0.01
@@ -169,3 +171,8 @@ augment:
     prob: 0.5
     shrink: [0.1, 0.7]
     width_px: [8.0, 40.0]
+  # realistic, after every transform: frame-1 depth is looked up at the reported (noisy) track end, so pixel-flow
+  # noise carries the depth gradient into dz (an end off the object reads background); as the labelers do
+  track_end_depth:
+    enabled: true
+    bg_shift_m: [0.01, 0.3]

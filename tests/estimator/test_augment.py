@@ -211,3 +211,48 @@ def test_boundary_bias_shrinks_outline_tracks_towards_zero_and_leaves_the_interi
     assert 0.5 <= ratio[0, 5, 20] < 0.75                        # outline row: strongly pulled to 0
     assert ratio[0, 20, 20] == pytest.approx(1.0, abs=1e-3)     # centre (15 px in): untouched
     assert (ratio[0][~mask] == 1.0).all()
+
+
+def _ramp_state(slope_m_per_px=0.001):
+    from motionfield.estimator.augment import AugState
+
+    mask = np.zeros((30, 30), bool)
+    mask[5:25, 5:25] = True
+    ramp = (0.5 + slope_m_per_px * np.arange(30, dtype=np.float32))[None, :].repeat(30, 0)
+    d = np.where(mask, ramp, 0).astype(np.float32)
+    return AugState(mask=mask, depth0=d.copy(), depth1=d.copy(), flow=np.zeros((2, 30, 30), np.float32),
+                    valid=mask.copy(), visible=mask.copy(), px_scale=1.0)
+
+
+def test_track_end_depth_carries_the_depth_gradient_along_the_tracking_error():
+    s = _ramp_state(0.001)
+    s.depth1[10, 10] += 0.004                                  # sensor noise already in frame 1 stays
+    s.flow[0] += 0.5                                           # every track reported half a pixel to the right
+    s.flow[0, 12, 24] += 3.0                                   # this one's end leaves the object
+    s.follow_track_ends([0.02, 0.02], np.random.default_rng(0))
+    o = s.observation()
+    interior = np.zeros_like(s.mask)
+    interior[5:25, 5:24] = True
+    interior[10, 10] = interior[12, 24] = False
+    np.testing.assert_allclose(o["flow"][2][interior], 0.0005, atol=1e-6)   # slope x error
+    assert o["flow"][2, 10, 10] == pytest.approx(0.0045, abs=1e-6)
+    assert o["flow"][2, 12, 24] == pytest.approx(0.02, abs=1e-6)              # background 2 cm behind
+
+
+def test_track_end_depth_off_leaves_dz_exact_and_spares_outlier_tracks(sample):
+    cfg = AugmentConfig()
+    cfg.flow_xy_white.log_scale = [1.0, 1.0]
+    exact = (sample["depth1"] - sample["depth0"])
+    cfg.track_end_depth.enabled = False
+    o = A.Augmenter(cfg).apply_only(sample, "flow_xy_white", np.random.default_rng(0)).observation()
+    np.testing.assert_allclose(o["flow"][2][o["valid"]], exact[o["valid"]], atol=1e-6)
+    cfg.track_end_depth.enabled = True
+    o = A.Augmenter(cfg).apply_only(sample, "flow_xy_white", np.random.default_rng(0)).observation()
+    assert np.abs(o["flow"][2][o["valid"]] - exact[o["valid"]]).max() > 1e-4
+    # track_outliers looks up its own tracks' depth once; the final lookup does not move them again
+    s = A.Augmenter(cfg).state(sample)
+    A.TRANSFORMS["track_outliers"](cfg.track_outliers)(s, np.random.default_rng(1))
+    before = s.depth1.copy()
+    s.follow_track_ends(cfg.track_end_depth.bg_shift_m, np.random.default_rng(2))
+    assert s.end_depth_set.any()
+    np.testing.assert_array_equal(s.depth1[s.end_depth_set], before[s.end_depth_set])

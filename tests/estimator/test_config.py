@@ -12,7 +12,7 @@ from motionfield.estimator.config import TRANSFORM_FIELDS, AugmentConfig, Estima
 def test_every_transform_block_has_a_registered_transform_and_back():
     inst = AugmentConfig()
     fields = [f.name for f in dataclasses.fields(AugmentConfig) if dataclasses.is_dataclass(getattr(inst, f.name))]
-    assert set(TRANSFORM_FIELDS) == set(A.TRANSFORMS) == set(fields)
+    assert set(TRANSFORM_FIELDS) == set(A.TRANSFORMS) == set(fields) - {"track_end_depth"}  # the final step
 
 
 def _keys(d, prefix=""):

@@ -123,3 +123,29 @@ def test_flow_scalings_registry_matches_config_names():
     from motionfield.estimator.model import FLOW_SCALINGS
 
     assert set(FLOW_SCALINGS) == set(FLOW_SCALING_NAMES)
+
+
+def test_learned_rigid_base_trains_its_track_weights(samples, est_cfg):
+    """With ``motion_base: learned_rigid`` the motion head has a weight channel, the loss reaches it through the
+    differentiable fit, and predict works as for the fixed bases."""
+    import dataclasses
+
+    from motionfield.estimator.train import loss_terms
+
+    cfg = dataclasses.replace(est_cfg, norm=dataclasses.replace(est_cfg.norm, motion_base="learned_rigid"))
+    model = MotionFieldEstimator(cfg)
+    ds = EstimatorDataset(samples, cfg, seed=0)
+    items = [ds[i] for i in range(4)]
+    b = {k: torch.from_numpy(np.stack([it[k] for it in items])) for k in items[0]}
+    enc = model.encode(b["depth"], b["flow"], b["mask"], b["valid"], b["K"], b["imap"])
+    assert enc.motion_base is None and enc.lift is not None
+    raw = model(enc.x)
+    assert raw["motion"].shape[1] == 3 and raw["weight"].shape[1] == 1
+    terms = loss_terms(model, raw, enc, b, cfg)
+    assert set(terms) == {"depth", "motion", "motion_base", "total"}
+    terms["total"].backward()
+    head = model.net.head_out["motion"].weight.grad
+    assert torch.isfinite(head).all() and head[3].abs().sum() > 0          # the weight channel is trained
+    d, m = model.predict(b["depth"][0].numpy(), b["flow"][0].numpy(), b["mask"][0].numpy(), b["K"][0].numpy(),
+                         b["valid"][0].numpy())
+    assert np.isfinite(m).all() and np.abs(m).max() < 1.0

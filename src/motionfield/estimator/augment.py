@@ -38,6 +38,10 @@ class AugState:
         px_scale: model pixels per native pixel.
         min_mask_pixels: transforms that shrink the mask keep at least this many pixels.
         max_abs_dz: the observation drops tracks with |dz| above this (m; 0 = keep all), like the labeler.
+        clean_flow, clean_depth1, object_mask: the clean sample's tracks, frame-1 depth and whole object mask
+            (read only; default: copies of ``flow``, ``depth1`` and ``mask`` at construction).
+        end_depth_set: tracks whose frame-1 depth was already looked up at their wrong end (``track_outliers``);
+            :meth:`follow_track_ends` leaves them.
     """
 
     mask: np.ndarray
@@ -49,6 +53,20 @@ class AugState:
     px_scale: float
     min_mask_pixels: int = 16
     max_abs_dz: float = 0.0
+    clean_flow: np.ndarray | None = None
+    clean_depth1: np.ndarray | None = None
+    object_mask: np.ndarray | None = None
+    end_depth_set: np.ndarray | None = None
+
+    def __post_init__(self) -> None:
+        if self.clean_flow is None:
+            self.clean_flow = self.flow.copy()
+        if self.clean_depth1 is None:
+            self.clean_depth1 = self.depth1.copy()
+        if self.object_mask is None:
+            self.object_mask = self.mask.copy()
+        if self.end_depth_set is None:
+            self.end_depth_set = np.zeros(self.mask.shape, bool)
 
     @property
     def shape(self) -> tuple[int, int]:
@@ -75,6 +93,47 @@ class AugState:
             min_mask_pixels=min_mask_pixels,
             max_abs_dz=max_abs_dz,
         )
+
+    def follow_track_ends(self, bg_shift_m: list[float], rng: np.random.Generator) -> None:
+        """Frame-1 depth of every track the transforms moved: what frame 1 shows at its reported end
+        (``AugmentConfig.track_end_depth``). With ``e = flow - clean_flow`` and ``q = start + e``:
+
+        - ``q``'s nearest pixel on the object (with a clean frame-1 depth): ``depth1 += d1(q) - d1(start)``,
+          ``d1`` the clean frame-1 depth field bilinear over the object's pixels (the depth noise already added
+          stays; the depth gradient along the tracking error is added);
+        - otherwise (the end left the object): background, U[bg_shift_m] behind the frame-0 depth.
+
+        Tracks without a frame-1 depth, and those in ``end_depth_set``, are left as they are.
+        """
+        e = self.flow - self.clean_flow
+        moved = self.mask & self.valid & (self.depth1 > 0) & ~self.end_depth_set & (np.abs(e).max(axis=0) > 1e-4)
+        if not moved.any():
+            return
+        h, w = self.shape
+        ys, xs = np.nonzero(moved)
+        qx, qy = xs + e[0, ys, xs].astype(np.float64), ys + e[1, ys, xs].astype(np.float64)
+        nx, ny = np.rint(qx).astype(np.int64), np.rint(qy).astype(np.int64)
+        d1 = self.clean_depth1.astype(np.float64)
+        ok = self.object_mask & (d1 > 0)
+        on = (nx >= 0) & (nx < w) & (ny >= 0) & (ny < h)
+        on[on] = ok[ny[on], nx[on]]
+        x0 = np.clip(np.floor(qx).astype(np.int64), 0, max(w - 2, 0))
+        y0 = np.clip(np.floor(qy).astype(np.int64), 0, max(h - 2, 0))
+        fx, fy = np.clip(qx - x0, 0.0, 1.0), np.clip(qy - y0, 0.0, 1.0)
+        acc, wsum = np.zeros(ys.size), np.zeros(ys.size)
+        for dx, dy, wt in ((0, 0, (1 - fx) * (1 - fy)), (1, 0, fx * (1 - fy)), (0, 1, (1 - fx) * fy), (1, 1, fx * fy)):
+            xx, yy = np.minimum(x0 + dx, w - 1), np.minimum(y0 + dy, h - 1)
+            wt = wt * ok[yy, xx]
+            acc += wt * d1[yy, xx]
+            wsum += wt
+        nx_, ny_ = np.clip(nx, 0, w - 1), np.clip(ny, 0, h - 1)
+        at_q = np.where(wsum > 1e-9, acc / np.maximum(wsum, 1e-12), d1[ny_, nx_])
+        add = (at_q - d1[ys, xs]).astype(np.float32)
+        self.depth1[ys[on], xs[on]] += add[on]
+        off_y, off_x = ys[~on], xs[~on]
+        z0 = self.depth0[off_y, off_x]
+        bg = z0 + rng.uniform(*bg_shift_m, size=off_y.size).astype(np.float32)
+        self.depth1[off_y, off_x] = np.where(z0 > 0, bg, 0.0).astype(np.float32)
 
     def observation(self) -> dict[str, np.ndarray]:
         """The model inputs: depth (H,W) m (0 off-mask / holes), flow (3,H,W) = (du px, dv px, dz m), valid.
@@ -456,6 +515,7 @@ class TrackOutliers(AugTransform):
         d1[pick[on_obj]] = s.depth1[qy[on_obj], qx[on_obj]]
         bg = pick[~on_obj]
         d1[bg] = np.where(d0[bg] > 0, d0[bg] + rng.uniform(*self.cfg.bg_shift_m, size=bg.size), 0.0)
+        s.end_depth_set.reshape(-1)[pick] = True
 
 
 @register("occluded_tracks")
@@ -498,7 +558,8 @@ class FlowBoundaryBias(AugTransform):
 
 # ------------------------------------------------------------------------------------------------ pipeline
 class Augmenter:
-    """The enabled transforms of an ``AugmentConfig``, applied in a random order per sample."""
+    """The enabled transforms of an ``AugmentConfig``, applied in a random order per sample, then the frame-1
+    depth lookup at the reported track ends (``track_end_depth``)."""
 
     def __init__(self, cfg: AugmentConfig):
         missing = [n for n in TRANSFORM_FIELDS if n not in TRANSFORMS]
@@ -521,11 +582,17 @@ class Augmenter:
             t = self.transforms[i]
             if rng.random() < t.prob:
                 t(s, rng)
-        return s
+        return self._end_depths(s, rng)
 
     def apply_only(self, sample: dict, name: str, rng: np.random.Generator) -> AugState:
-        """The clean sample with transform ``name`` alone applied (forced, prob ignored); for pictures/tests."""
+        """The clean sample with transform ``name`` alone applied (forced, prob ignored), then the track-end
+        depth lookup when enabled; for pictures/tests."""
         s = self.state(sample)
         TRANSFORMS[name](getattr(self.cfg, name))(s, rng)
+        return self._end_depths(s, rng)
+
+    def _end_depths(self, s: AugState, rng: np.random.Generator) -> AugState:
+        if self.cfg.track_end_depth.enabled:
+            s.follow_track_ends(self.cfg.track_end_depth.bg_shift_m, rng)
         return s
 

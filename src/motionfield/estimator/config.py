@@ -15,7 +15,7 @@ INTRINSICS_VARIANTS: tuple[str, ...] = ("full", "coords", "inv_focal", "none")
 #: Pixel-flow input scalings (implemented in ``model.FLOW_SCALINGS``).
 FLOW_SCALING_NAMES: tuple[str, ...] = ("focal", "pixels")
 #: ``motionfield.estimator.motion_base.MOTION_BASES`` names (a test keeps them equal).
-MOTION_BASE_NAMES: tuple[str, ...] = ("none", "median", "affine", "rigid")
+MOTION_BASE_NAMES: tuple[str, ...] = ("none", "median", "affine", "rigid", "learned_rigid")
 
 
 def _pair(key: str, value: list, lo: float | None = 0.0, hi: float | None = None, strict_lo: bool = False) -> None:
@@ -218,6 +218,23 @@ class FlowBoundaryBiasConfig:
 
 
 @dataclass
+class TrackEndDepthConfig:
+    """Frame-1 depth follows the reported track end (applied after every transform, not a random one).
+
+    A track reported ``e`` pixels off its true end reads frame 1's depth *there*, as the labelers' lookup
+    (``label.lifting.track_depths``) does at test time: the frame-1 depth of each moved track changes by the
+    clean frame-1 depth field's difference between ``start + e`` and ``start`` (bilinear over the object), so
+    pixel-flow noise carries the depth gradient into dz; an end that leaves the object reads background
+    U[bg_shift_m] behind the frame-0 depth. Without it, dz would stay exact under any pixel-flow error (measured
+    on the sim waving set with LK: the tracker's share of the direct method's camera-z translation error is
+    0.32 of 0.39 mm^2, all of it through this lookup). Tracks ``track_outliers`` moved keep its own lookup.
+    """
+
+    enabled: bool = True
+    bg_shift_m: list[float] = field(default_factory=lambda: [0.01, 0.3])
+
+
+@dataclass
 class AugmentConfig:
     """The on-the-fly noise model: every enabled transform, in a fresh random order per sample.
 
@@ -227,6 +244,7 @@ class AugmentConfig:
         min_mask_pixels: transforms that shrink the mask never leave fewer pixels than this.
         max_abs_dz: tracks with |dz| above this (metres) are dropped from the input, as the labeler's General Flow
             filter drops them (``labeler.*.max_abs_dz``); 0 = keep all.
+        track_end_depth: the frame-1 depth lookup at each reported (noisy) track end, after the transforms.
     """
 
     native_focal_px: float = 560.0
@@ -251,6 +269,7 @@ class AugmentConfig:
     track_outliers: TrackOutliersConfig = field(default_factory=TrackOutliersConfig)
     occluded_tracks: OccludedTracksConfig = field(default_factory=OccludedTracksConfig)
     flow_xy_boundary_bias: FlowBoundaryBiasConfig = field(default_factory=FlowBoundaryBiasConfig)
+    track_end_depth: TrackEndDepthConfig = field(default_factory=TrackEndDepthConfig)
 
     def __post_init__(self) -> None:
         p = "estimator.augment"
@@ -259,6 +278,7 @@ class AugmentConfig:
         check(self.max_abs_dz >= 0, f"{p}.max_abs_dz", self.max_abs_dz, "must be >= 0 (0 = off)")
         for name in TRANSFORM_FIELDS:
             _check_transform(f"{p}.{name}", getattr(self, name))
+        _check_transform(f"{p}.track_end_depth", self.track_end_depth)
 
 
 #: AugmentConfig fields that configure one transform each (the registry in augment.py uses the same names).
@@ -352,8 +372,9 @@ class NormConfig:
         default_depth_m: Z_ref of a sample whose input depth is all holes.
         motion_base: the motion head predicts a residual on this estimate from the input tracks
             (``motionfield.estimator.motion_base``): ``none`` (the paper: the whole field), ``median`` (robust
-            mean of the lifted tracks), ``affine`` (robust first-order fit) or ``rigid`` (robust SE(3) fit of the
-            lifted tracks).
+            mean of the lifted tracks), ``affine`` (robust first-order fit), ``rigid`` (robust SE(3) fit of the
+            lifted tracks) or ``learned_rigid`` (the same fit with per-track weights the network predicts, learnt
+            through the differentiable fit).
     """
 
     depth_unit: float = 0.01
@@ -375,10 +396,18 @@ class NormConfig:
 
 @dataclass
 class LossConfig(HuberLossConfig):
-    """Masked Huber on the normalised outputs: depth + alpha * motion (paper Eq. 2, alpha = 3)."""
+    """Masked Huber on the normalised outputs: depth + alpha * motion (paper Eq. 2, alpha = 3).
+
+    Attributes:
+        base_alpha: with ``norm.motion_base: learned_rigid``, + base_alpha * the same motion loss of the learnt
+            rigid base alone (deep supervision of the track weights; 0 = off). Ignored by the other bases.
+    """
+
+    base_alpha: float = 1.0
 
     def __post_init__(self) -> None:
         check_loss("estimator.loss", self)
+        check(self.base_alpha >= 0, "estimator.loss.base_alpha", self.base_alpha, "must be >= 0")
 
 
 @dataclass

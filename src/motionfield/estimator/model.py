@@ -27,7 +27,7 @@ from torch.nn import functional as F
 
 from motionfield.config import ConfigError
 from motionfield.estimator.config import EstimatorConfig, NormConfig
-from motionfield.estimator.motion_base import MOTION_BASES
+from motionfield.estimator.motion_base import LEARNED_BASES, MOTION_BASES
 from motionfield.estimator.unet import UNet
 from motionfield.geometry import INTRINSICS_MAP_CHANNELS, intrinsics_map
 
@@ -65,7 +65,10 @@ class Encoded:
         z_ref: ``B`` median input depth (m).
         base: ``B,1,Hp,Wp`` depth residual base (input depth / Z_ref where present, else 1).
         hw: the unpadded (H, W).
-        motion_base: ``B,3,Hp,Wp`` motion residual base in motion units (``norm.motion_base``; 0 for ``none``).
+        motion_base: ``B,3,Hp,Wp`` motion residual base in motion units (``norm.motion_base``; None for ``none``
+            and for a learned base).
+        lift: what a learned base needs (unpadded depth, masked flow, track validity, K): it is computed from the
+            network's track weights when decoding (None for the other bases).
     """
 
     x: torch.Tensor
@@ -73,6 +76,7 @@ class Encoded:
     base: torch.Tensor
     hw: tuple[int, int]
     motion_base: torch.Tensor | None = None
+    lift: tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor] | None = None
 
 
 def intrinsics_channels(K: np.ndarray, H: int, W: int, variant: str, f_ref: float) -> np.ndarray:
@@ -124,7 +128,9 @@ class MotionFieldEstimator(nn.Module):
         super().__init__()
         self.cfg = cfg
         self.in_channels = BASE_CHANNELS + INTRINSICS_MAP_CHANNELS[cfg.intrinsics_map]
-        self.net = UNet(self.in_channels, HEADS, cfg.model)
+        self.learned_base = cfg.norm.motion_base in LEARNED_BASES
+        heads = dict(HEADS, motion=HEADS["motion"] + 1) if self.learned_base else HEADS  # + track-weight logits
+        self.net = UNet(self.in_channels, heads, cfg.model)
 
     @property
     def device(self) -> torch.device:
@@ -168,13 +174,32 @@ class MotionFieldEstimator(nn.Module):
                 raise ValueError(f"intrinsics map {tuple(imap.shape[-2:])} must be of the padded size {(hp, wp)}")
             x = torch.cat([x, imap.to(x.dtype)], dim=1)
         base = _pad_to(torch.where(dvalid, d_n, torch.ones_like(d_n))[:, None], hp, wp)
+        if self.learned_base:
+            return Encoded(x=x, z_ref=z_ref, base=base, hw=(H, W), lift=(depth, fl, tvalid, K))
         with torch.no_grad():
             mb = MOTION_BASES[n.motion_base](depth, fl, tvalid, K, z_ref, n.motion_unit)
         return Encoded(x=x, z_ref=z_ref, base=base, hw=(H, W), motion_base=_pad_to(mb, hp, wp))
 
     def forward(self, x: torch.Tensor) -> dict[str, torch.Tensor]:
-        """Raw normalised head outputs {"depth": B,1,Hp,Wp, "motion": B,3,Hp,Wp}."""
-        return self.net(x)
+        """Raw normalised head outputs {"depth": B,1,Hp,Wp, "motion": B,3,Hp,Wp} (+ "weight": B,1,Hp,Wp track-weight
+        logits with a learned motion base)."""
+        raw = self.net(x)
+        if self.learned_base:
+            mo = raw.pop("motion")
+            raw["motion"], raw["weight"] = mo[:, :3], mo[:, 3:]
+        return raw
+
+    def learned_motion_base(self, raw: dict[str, torch.Tensor], enc: Encoded) -> torch.Tensor | None:
+        """``B,3,Hp,Wp`` the learned base (motion units) from the raw outputs' track weights; None for the
+        other bases."""
+        if enc.lift is None:
+            return None
+        H, W = enc.hw
+        depth, fl, tvalid, K = enc.lift
+        weight = torch.sigmoid(raw["weight"][:, 0, :H, :W].double())
+        mb = LEARNED_BASES[self.cfg.norm.motion_base](depth, fl, tvalid, K, enc.z_ref, self.cfg.norm.motion_unit,
+                                                       weight=weight)
+        return _pad_to(mb, *enc.x.shape[-2:])
 
     def decode(self, raw: dict[str, torch.Tensor], enc: Encoded) -> tuple[torch.Tensor, torch.Tensor]:
         """Physical outputs (F_depth ``B,H,W`` m, F_motion ``B,3,H,W`` m) of the raw outputs (not masked)."""
@@ -182,21 +207,25 @@ class MotionFieldEstimator(nn.Module):
         H, W = enc.hw
         zr = enc.z_ref[:, None, None, None]
         depth = zr * (enc.base + n.depth_unit * raw["depth"].float())
-        motion = zr * n.motion_unit * (raw["motion"].float() + self._motion_base(enc, raw["motion"]))
+        motion = zr * n.motion_unit * (raw["motion"].float() + self._motion_base(enc, raw))
         return depth[:, 0, :H, :W], motion[:, :, :H, :W]
 
     def targets(self, gt_depth: torch.Tensor, gt_motion: torch.Tensor, enc: Encoded) -> dict[str, torch.Tensor]:
-        """Ground truth (``B,H,W`` m, ``B,3,H,W`` m) in the heads' normalised units, padded."""
+        """Ground truth (``B,H,W`` m, ``B,3,H,W`` m) in the heads' normalised units, padded (the motion relative to
+        a fixed base; the whole motion with a learned one, whose base depends on the outputs)."""
         n = self.cfg.norm
         hp, wp = enc.x.shape[-2:]
         zr = enc.z_ref[:, None, None, None]
         d = (_pad_to(gt_depth[:, None], hp, wp) / zr - enc.base) / n.depth_unit
         mo = _pad_to(gt_motion, hp, wp) / (zr * n.motion_unit)
-        return {"depth": d, "motion": mo - self._motion_base(enc, mo)}
+        return {"depth": d, "motion": mo if enc.motion_base is None else mo - enc.motion_base.to(mo.dtype)}
 
-    @staticmethod
-    def _motion_base(enc: Encoded, like: torch.Tensor) -> torch.Tensor:
-        return torch.zeros_like(like) if enc.motion_base is None else enc.motion_base.to(like.dtype)
+    def _motion_base(self, enc: Encoded, raw: dict[str, torch.Tensor]) -> torch.Tensor:
+        """The base the motion head's residual is added to (motion units; 0 for ``none``)."""
+        if enc.motion_base is not None:
+            return enc.motion_base.float()
+        learned = self.learned_motion_base(raw, enc)
+        return torch.zeros_like(raw["motion"].float()) if learned is None else learned.float()
 
     # --------------------------------------------------------------------------------------------- predict
     @torch.no_grad()

@@ -13,6 +13,12 @@ All bases work on the scaled inputs of ``MotionFieldEstimator.encode`` and retur
 - ``rigid``: a robust (IRLS, Cauchy weights) weighted-Kabsch SE(3) of the lifted tracks, evaluated at every
   pixel as ``(R - I)(X - Xbar) + (Ybar - Xbar)``: 6 degrees of freedom instead of 12, so noisy depth cannot
   turn into shear or scale.
+- ``learned_rigid``: the same robust SE(3) fit, but each track's weight is also multiplied by one the network
+  predicts (a fourth channel of the motion head, through a sigmoid), and the fit is differentiable
+  (``geometry.batched.rigid_gauss_newton``), so the network learns which tracks to trust (e.g. those at the
+  outline, where a window tracker is pulled towards the background and the frame-1 depth lookup lands on the
+  wrong surface point). It is computed in ``MotionFieldEstimator.decode`` from the head's output, not in
+  ``encode``: see :data:`LEARNED_BASES`.
 
 "Lifted" = General Flow's lifting of a track: ``unproject(u + du, v + dv, Z + dz) - unproject(u, v, Z)``.
 """
@@ -22,7 +28,7 @@ from typing import Callable
 
 import torch
 
-from motionfield.geometry.batched import unproject_pixels, weighted_kabsch
+from motionfield.geometry.batched import rigid_gauss_newton, unproject_pixels, weighted_kabsch
 
 MotionBase = Callable[..., torch.Tensor]
 
@@ -131,6 +137,32 @@ def base_rigid(depth, flow, valid, K, z_ref, motion_unit, iters: int = 6, cauchy
     return _to_image(out, w0, depth.shape, flow.dtype)
 
 
+def base_learned_rigid(depth, flow, valid, K, z_ref, motion_unit, weight: torch.Tensor, iters: int = 6,
+                       cauchy_c: float = 2.4, min_scale: float = 0.05) -> torch.Tensor:
+    """Robust rigid fit of the lifted tracks with the track weights ``valid * weight`` (``weight`` B,H,W in
+    [0, 1], from the network), evaluated on every pixel; differentiable in ``weight``. Each iteration is one
+    Gauss-Newton step followed by Cauchy reweighting (the Cauchy factors are not differentiated)."""
+    B = depth.shape[0]
+    dt = torch.float64
+    X0, D = lifted_tracks(depth, flow, K, z_ref)
+    m = valid.to(dt).reshape(B, -1)
+    w0 = m * weight.to(dt).reshape(B, -1)
+    P = X0.reshape(B, 3, -1).transpose(1, 2)
+    Q = P + D.reshape(B, 3, -1).transpose(1, 2)
+    on = m[..., None] > 0
+    P, Q = torch.where(on, P, 0.0), torch.where(on, Q, 0.0)
+    w, R = w0, None
+    for _ in range(iters):
+        R, t = rigid_gauss_newton(P, Q, w, R)
+        r = torch.linalg.norm(P @ R.transpose(1, 2) + t[:, None] - Q, dim=2) / motion_unit
+        w = w0 * _cauchy_weights(m, r.detach(), cauchy_c, min_scale)
+    Xa = _field_points(depth, K, z_ref)
+    out = (Xa @ R.transpose(1, 2) + t[:, None] - Xa) / motion_unit
+    return _to_image(out, m, depth.shape, flow.dtype)
+
+
 #: ``estimator.norm.motion_base`` name -> base function (depth, flow, valid, K, z_ref, motion_unit) -> B,3,H,W.
 MOTION_BASES: dict[str, MotionBase] = {"none": base_none, "median": base_median, "affine": base_affine,
                                         "rigid": base_rigid}
+#: Bases that also take the network's per-pixel track weights (``weight=`` B,H,W); evaluated when decoding.
+LEARNED_BASES: dict[str, MotionBase] = {"learned_rigid": base_learned_rigid}

@@ -51,13 +51,21 @@ def masked_huber(pred: torch.Tensor, target: torch.Tensor, mask: torch.Tensor, d
 
 def loss_terms(model: MotionFieldEstimator, raw: dict[str, torch.Tensor], enc: Encoded, batch: dict,
                cfg: EstimatorConfig) -> dict[str, torch.Tensor]:
-    """{"depth", "motion", "total"}: masked Huber on the normalised heads, total = depth + alpha * motion."""
+    """{"depth", "motion", "total"}: masked Huber on the normalised heads, total = depth + alpha * motion; with a
+    learned motion base the motion term is on base + residual, and "motion_base" (its rigid base alone) adds
+    ``base_alpha`` times itself."""
     tgt = model.targets(batch["gt_depth"], batch["gt_motion"], enc)
     hp, wp = enc.x.shape[-2:]
     mask = F.pad(batch["mask"][:, None].float(), (0, wp - enc.hw[1], 0, hp - enc.hw[0]))
     d = masked_huber(raw["depth"], tgt["depth"], mask, cfg.loss.huber_delta)
-    m = masked_huber(raw["motion"], tgt["motion"], mask, cfg.loss.huber_delta)
-    return {"depth": d, "motion": m, "total": d + cfg.loss.alpha * m}
+    learned = model.learned_motion_base(raw, enc)
+    pred = raw["motion"] if learned is None else raw["motion"].float() + learned.float()
+    m = masked_huber(pred, tgt["motion"], mask, cfg.loss.huber_delta)
+    out = {"depth": d, "motion": m, "total": d + cfg.loss.alpha * m}
+    if learned is not None:
+        out["motion_base"] = masked_huber(learned, tgt["motion"], mask, cfg.loss.huber_delta)
+        out["total"] = out["total"] + cfg.loss.base_alpha * out["motion_base"]
+    return out
 
 
 # ------------------------------------------------------------------------------------------------ logging

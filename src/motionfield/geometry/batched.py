@@ -42,6 +42,45 @@ def weighted_kabsch(P: torch.Tensor, Q: torch.Tensor, w: torch.Tensor) -> tuple[
     return R, cq - (R @ cp[..., None])[..., 0]
 
 
+def so3_exp(w: torch.Tensor) -> torch.Tensor:
+    """Rotation matrices B,3,3 of rotation vectors B,3 (Rodrigues; series near 0, finite gradients everywhere)."""
+    theta2 = (w * w).sum(-1)
+    small = theta2 < 1e-8
+    theta = torch.sqrt(torch.where(small, torch.ones_like(theta2), theta2))
+    a = torch.where(small, 1.0 - theta2 / 6.0, torch.sin(theta) / theta)
+    b = torch.where(small, 0.5 - theta2 / 24.0, (1.0 - torch.cos(theta)) / torch.where(small, 1.0, theta2))
+    K = hat(w)
+    eye = torch.eye(3, dtype=w.dtype, device=w.device).expand_as(K)
+    return eye + a[:, None, None] * K + b[:, None, None] * (K @ K)
+
+
+def rigid_gauss_newton(P: torch.Tensor, Q: torch.Tensor, w: torch.Tensor, R: torch.Tensor | None = None,
+                       ridge: float = 1e-6) -> tuple[torch.Tensor, torch.Tensor]:
+    """One Gauss-Newton step of the weighted rigid fit ``min sum w |R P + t - Q|^2`` from rotation ``R``
+    (identity if None) -> (R B,3,3, t B,3).
+
+    With the points centred on their weighted centroid and rotated by ``R`` (``Y``), the update ``exp(dw) R``
+    solves ``sum w (|Y|^2 I - Y Y^T) dw = sum w Y x (Q - Y)`` (the translation decouples); ``ridge``, relative
+    to the system's trace, keeps it solvable for degenerate point sets. Unlike an SVD it has finite gradients
+    when singular values repeat (symmetric objects), so weights can be learnt through it. Iterated it converges
+    to the weighted Kabsch solution, in 2-3 steps for the rotations of one frame pair. P, Q: B,N,3; w: B,N >= 0.
+    """
+    B = P.shape[0]
+    ws = w.sum(1).clamp_min(1e-12)
+    cp = (w[..., None] * P).sum(1) / ws[:, None]
+    cq = (w[..., None] * Q).sum(1) / ws[:, None]
+    if R is None:
+        R = torch.eye(3, dtype=P.dtype, device=P.device).expand(B, 3, 3)
+    Y = (P - cp[:, None]) @ R.transpose(1, 2)
+    r = (Q - cq[:, None]) - Y
+    eye = torch.eye(3, dtype=P.dtype, device=P.device).expand(B, 3, 3)
+    A = (w * (Y * Y).sum(-1)).sum(1)[:, None, None] * eye - torch.einsum("bn,bni,bnj->bij", w, Y, Y)
+    A = A + (ridge * A.diagonal(dim1=1, dim2=2).sum(-1) / 3.0 + 1e-12)[:, None, None] * eye
+    dw = torch.linalg.solve(A, (w[..., None] * torch.cross(Y, r, dim=-1)).sum(1)[..., None])[..., 0]
+    R = so3_exp(dw) @ R
+    return R, cq - (R @ cp[..., None])[..., 0]
+
+
 def rotation_angle(R: torch.Tensor) -> torch.Tensor:
     """Rotation angles B (rad, in [0, pi]) of rotation matrices B,3,3."""
     return torch.arccos(((R.diagonal(dim1=1, dim2=2).sum(-1) - 1.0) / 2.0).clamp(-1.0, 1.0))

@@ -674,6 +674,7 @@ eval_estimator:
       erode: 1
       dense: true
     decomposition: true
+    fast_deg_per_s: 60.0
   robustness:
     std_mm:
     - 0.0

@@ -48,6 +48,7 @@ waving:
     erode: 1
     dense: true
   decomposition: true       # + both methods with exact 2D tracks / in the object frame (waving.decomposition)
+  fast_deg_per_s: 60.0      # by_speed: pairs rotating faster than this are the "fast" ones
 robustness:
   std_mm:
   - 0.0

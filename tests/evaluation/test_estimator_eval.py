@@ -116,6 +116,8 @@ def test_eval_estimator_stage_writes_metrics_plots_and_ablation(tmp_path):
     for m in ("direct", "estimator"):
         assert w[m]["pairs"] == 8 and w[m]["translation_mse"] >= 0 and w[m]["rotation_fro"] >= 0
         assert set(w[m]["per_object"]) == {"plate"}
+        sp = w[m]["by_speed"]
+        assert sp["slow"]["pairs"] + sp["fast"]["pairs"] == 8 and "rotation_gain" in w[m]
     assert w["translation_mse_reduction"] == pytest.approx(
         1 - w["estimator"]["translation_mse"] / w["direct"]["translation_mse"])
     assert metrics["waving.translation_mse_reduction"] == pytest.approx(w["translation_mse_reduction"])
@@ -134,3 +136,18 @@ def test_eval_estimator_stage_writes_metrics_plots_and_ablation(tmp_path):
     for f in ("waving_errors.csv", "robustness.csv", "ablation.csv", "synthetic.csv", "errors.png",
               "robustness.png", "ablation.png", "side_by_side.png", "waving_pairs.csv"):
         assert (plots / f).is_file(), f
+
+
+def test_rotation_gain_and_speed_split_of_pair_records():
+    from motionfield.evaluation.estimator_eval import by_speed, rotation_gain
+
+    rec = lambda dps, fit, gt, e: {"deg_per_s": dps, "rotvec_fit": fit, "rotvec_gt": gt, "trans_sq_mm2": e,
+                                   "rot_fro": 0.1}
+    records = [rec(10.0, [0.0, 0.01, 0.0], [0.0, 0.01, 0.0], 1.0),     # slow, exact
+               rec(90.0, [0.05, 0.0, 0.0], [0.1, 0.0, 0.0], 3.0)]      # fast, half the rotation
+    assert rotation_gain(records[1:]) == pytest.approx(0.5)
+    assert rotation_gain(records) == pytest.approx((1e-4 + 5e-3) / (1e-4 + 1e-2))
+    sp = by_speed(records, 60.0)
+    assert sp["slow"]["pairs"] == 1 and sp["slow"]["rotation_gain"] == pytest.approx(1.0)
+    assert sp["fast"]["translation_mse"] == 3.0 and sp["fast"]["rotation_gain"] == pytest.approx(0.5)
+    assert np.isnan(rotation_gain([rec(0.0, [0, 0, 0], [0, 0, 0], 0.0)]))

@@ -76,6 +76,8 @@ class WavingEvalConfig:
         decomposition: also score both methods with the simulator's exact 2D tracks (same start points: the
             tracker's share of the error) and in the object's own frame (no rotation error x lever arm to the
             gripper), each alone and together (``waving.decomposition``; needs videos with clean depth).
+        fast_deg_per_s: pairs whose true rotation is faster than this are the "fast" ones of
+            ``waving.<method>.by_speed`` (and of the decomposition), the others "slow".
     """
 
     enabled: bool = True
@@ -89,9 +91,11 @@ class WavingEvalConfig:
     tracker: TrackerConfig = field(default_factory=TrackerConfig)
     sampling: SamplingConfig = field(default_factory=lambda: SamplingConfig(dense=True))
     decomposition: bool = True
+    fast_deg_per_s: float = 60.0
 
     def __post_init__(self) -> None:
         p = "eval_estimator.waving"
+        check(self.fast_deg_per_s > 0, f"{p}.fast_deg_per_s", self.fast_deg_per_s, "must be > 0 (deg/s)")
         check(self.stride >= 1, f"{p}.stride", self.stride, "must be >= 1")
         check(self.frame_step >= 1, f"{p}.frame_step", self.frame_step, "must be >= 1")
         check(self.max_videos >= 0, f"{p}.max_videos", self.max_videos, "must be >= 0")

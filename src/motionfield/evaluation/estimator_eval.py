@@ -27,7 +27,7 @@ import numpy as np
 
 from motionfield.evaluation.estimator_config import EvalEstimatorConfig, FitConfig, WavingEvalConfig
 from motionfield.geometry import (GeometryError, conjugate, invert, pixel_grid, project, ransac_kabsch,
-                                  rotation_error_fro, unproject)
+                                  rotation_error_fro, so3_log, unproject)
 from motionfield.label.estimator_labeler import EstimatorLabeler
 from motionfield.label.labelers import DirectLabeler, Labeler, MotionFieldLabel, OracleLabeler, gt_object_motion
 from motionfield.label.pipeline import frame_pairs, label_pairs
@@ -244,8 +244,9 @@ def waving_records(labeler: Labeler, waving: list[WavingVideo], wc: WavingEvalCo
     """Per-pair SE(3) errors of one labeler on the waving set (optionally with added depth noise).
 
     Returns the records (video, object, t, trans_sq_mm2 in ``wc.frame``, ``trans_sq_mm2@<f>`` for each of
-    ``extra_frames``, rot_fro (the same in every frame), fit_ok, points) and, for video index ``keep_labels``, the
-    labels themselves (for pictures).
+    ``extra_frames``, rot_fro (the same in every frame), fit_ok, points, the true rotation's speed ``deg_per_s``
+    and both rotation vectors ``rotvec_fit`` / ``rotvec_gt`` (rad, camera frame)) and, for video index
+    ``keep_labels``, the labels themselves (for pictures).
     """
     records, kept = [], {}
     for wv in waving:
@@ -260,8 +261,12 @@ def waving_records(labeler: Labeler, waving: list[WavingVideo], wc: WavingEvalCo
             T_fit = fit_motion(lab, v.K, fc, seed)
             T_gt = gt_object_motion(v, wc.object, p.t, p.t2)
             tse, rot = pair_errors(T_fit, T_gt, frame_pose(v, wc.frame, wc.object, p.t))
+            w_gt = so3_log(T_gt[:3, :3])
             rec = {"video": v.name, "object": wv.object_name, "t": p.t, "trans_sq_mm2": tse, "rot_fro": rot,
-                   "fit_ok": T_fit is not None, "points": int(np.count_nonzero(lab.valid))}
+                   "fit_ok": T_fit is not None, "points": int(np.count_nonzero(lab.valid)),
+                   "deg_per_s": float(np.degrees(np.linalg.norm(w_gt)) * v.fps / (p.t2 - p.t)),
+                   "rotvec_gt": w_gt.tolist(),
+                   "rotvec_fit": (np.zeros(3) if T_fit is None else so3_log(T_fit[:3, :3])).tolist()}
             for f in extra_frames:
                 rec[f"trans_sq_mm2@{f}"] = pair_errors(T_fit, T_gt, frame_pose(v, f, wc.object, p.t))[0]
             if p.truth is not None:
@@ -289,8 +294,32 @@ def summarize(records: list[dict[str, Any]]) -> dict[str, Any]:
     if not records:
         raise ValueError("waving evaluation: no frame pair was evaluated (empty videos or masks too small)")
     out: dict[str, Any] = stats(records)
+    if all("rotvec_gt" in r for r in records):
+        out["rotation_gain"] = rotation_gain(records)
     objs = sorted({r["object"] for r in records})
     out["per_object"] = {o: stats([r for r in records if r["object"] == o]) for o in objs}
+    return out
+
+
+def rotation_gain(records: list[dict[str, Any]]) -> float:
+    """Least-squares gain of the fitted on the true rotation vectors, ``sum w_fit . w_gt / sum |w_gt|^2`` (1 =
+    unbiased, < 1 = the rotation is under-estimated); NaN without rotation."""
+    wf = np.array([r["rotvec_fit"] for r in records], np.float64).reshape(-1, 3)
+    wg = np.array([r["rotvec_gt"] for r in records], np.float64).reshape(-1, 3)
+    den = float((wg * wg).sum())
+    return float((wf * wg).sum() / den) if den > 0 else float("nan")
+
+
+def by_speed(records: list[dict[str, Any]], fast_deg_per_s: float) -> dict[str, dict[str, float]]:
+    """Translation MSE, rotation error and rotation gain of the slow and the fast pairs (true rotation below /
+    above ``fast_deg_per_s``)."""
+    out = {}
+    for name, sel in (("slow", [r for r in records if r["deg_per_s"] <= fast_deg_per_s]),
+                      ("fast", [r for r in records if r["deg_per_s"] > fast_deg_per_s])):
+        out[name] = {"pairs": float(len(sel)),
+                     "translation_mse": float(np.mean([r["trans_sq_mm2"] for r in sel])) if sel else float("nan"),
+                     "rotation_fro": float(np.mean([r["rot_fro"] for r in sel])) if sel else float("nan"),
+                     "rotation_gain": rotation_gain(sel) if sel else float("nan")}
     return out
 
 
@@ -320,7 +349,7 @@ def error_decomposition(labelers: dict[str, Labeler], waving: list[WavingVideo],
     exact = [dataclasses.replace(wv, pairs=[dataclasses.replace(p, tracks=exact_tracks(p, wv.video.K))
                                             for p in wv.pairs]) for wv in waving]
     exact_rec = {m: waving_records(labelers[m], exact, wc, fc, seed, extra_frames=(wc.object,))[0] for m in METHODS}
-    keys = ("translation_mse", "translation_mse_median", "rotation_fro", "field_epe_mm")
+    keys = ("translation_mse", "translation_mse_median", "rotation_fro", "rotation_gain", "field_epe_mm")
     out: dict[str, Any] = {}
     for name, recs in (("exact_tracks", exact_rec),
                        ("object_frame", {m: in_frame(tracked[m], wc.object) for m in METHODS}),
@@ -329,6 +358,7 @@ def error_decomposition(labelers: dict[str, Labeler], waving: list[WavingVideo],
         for m in METHODS:
             s_ = summarize(recs[m])
             row[m] = {k: s_[k] for k in keys if k in s_}
+            row[m]["by_speed"] = by_speed(recs[m], wc.fast_deg_per_s)
         row["translation_mse_reduction"] = reduction(row["estimator"]["translation_mse"],
                                                      row["direct"]["translation_mse"])
         row["rotation_fro_reduction"] = reduction(row["estimator"]["rotation_fro"], row["direct"]["rotation_fro"])
@@ -387,6 +417,7 @@ def run(cfg: Any, ctx: Any) -> dict[str, float]:
                                               extra_frames=(ec.waving.object,) if decompose else ())
             kept[name] = k.get(fig_video, [])
             result["waving"][name] = summarize(records[name])
+            result["waving"][name]["by_speed"] = by_speed(records[name], ec.waving.fast_deg_per_s)
         w = result["waving"]
         w["common"] = common_pairs(records)
         w["translation_mse_reduction"] = reduction(w["estimator"]["translation_mse"], w["direct"]["translation_mse"])

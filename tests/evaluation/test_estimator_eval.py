@@ -125,6 +125,9 @@ def test_eval_estimator_stage_writes_metrics_plots_and_ablation(tmp_path):
     for part in ("exact_tracks", "object_frame", "exact_tracks_object_frame"):
         d = w["decomposition"][part]
         assert d["direct"]["translation_mse"] >= 0 and "translation_mse_reduction" in d
+    for part in ("tracker_pixels_exact_depth", "exact_pixels_tracker_depth"):
+        d = w["decomposition"]["direct_depth_lookup"][part]
+        assert d["translation_mse"] >= 0 and d["by_speed"]["slow"]["pairs"] + d["by_speed"]["fast"]["pairs"] == 8
     # the plate's exact tracks + the clean-ish synthetic depth: direct is near exact
     assert w["decomposition"]["exact_tracks"]["direct"]["translation_mse"] <= w["direct"]["translation_mse"] + 1e-9
     assert w["estimator"]["field_epe_mm"] > 0 and w["direct"]["depth_err_mm"] >= 0

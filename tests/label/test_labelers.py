@@ -240,3 +240,19 @@ def test_track_at_native_resolution_label_on_the_object_crop():
     # uses the tracks' sub-pixel positions in the crop
     np.testing.assert_allclose(lab.field[1:, lab.valid].T, np.broadcast_to(motion, (int(lab.valid.sum()), 3)),
                                atol=1e-6)
+
+
+def test_lift_tracks_can_read_the_frame_t2_depth_elsewhere():
+    from motionfield.label.lifting import lift_tracks
+
+    K = make_K(100.0, 100.0, 10.0, 10.0)
+    d0 = np.full((20, 20), 0.5, np.float32)
+    d1 = (0.5 + 0.01 * np.arange(20, dtype=np.float32))[None, :].repeat(20, 0)   # a ramp in frame t2
+    p0 = np.array([[5.0, 5.0], [8.0, 8.0]])
+    p1 = p0 + [2.0, 0.0]
+    td, P0, P1 = lift_tracks(p0, p1, np.ones(2, bool), d0, d1, K)
+    assert P1[0, 2] == pytest.approx(0.57)                       # depth at the end pixel (column 7)
+    td2, _, Q1 = lift_tracks(p0, p1, np.ones(2, bool), d0, d1, K, depth_points1=p0)
+    assert Q1[0, 2] == pytest.approx(0.55)                       # depth read at column 5 instead
+    np.testing.assert_allclose(Q1[:, :2] / Q1[:, 2:], P1[:, :2] / P1[:, 2:])   # same pixels (rays)
+    assert td2.keep.all()

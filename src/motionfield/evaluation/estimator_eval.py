@@ -30,6 +30,7 @@ from motionfield.geometry import (GeometryError, conjugate, invert, pixel_grid, 
                                   rotation_error_fro, so3_log, unproject)
 from motionfield.label.estimator_labeler import EstimatorLabeler
 from motionfield.label.labelers import DirectLabeler, Labeler, MotionFieldLabel, OracleLabeler, gt_object_motion
+from motionfield.label.lifting import lift_tracks
 from motionfield.label.pipeline import frame_pairs, label_pairs
 from motionfield.label.sampling import sample_object_points
 from motionfield.label.trackers import Tracker, Tracks, build_tracker
@@ -193,18 +194,22 @@ def frame_pose(video: Video, frame: str, obj: str, t: int) -> np.ndarray:
     return np.asarray(video.poses[name][t], np.float64)
 
 
-def fit_motion(label: MotionFieldLabel, K: np.ndarray, fc: FitConfig, seed: int) -> np.ndarray | None:
-    """Rigid motion (4,4, camera frame, maps points at t to t2) fitted to a motion field; None if too few points."""
-    vs, us = np.nonzero(label.valid & (label.field[0] > 0))
-    if vs.size < fc.min_points:
+def fit_points(P0: np.ndarray, P1: np.ndarray, fc: FitConfig, seed: int) -> np.ndarray | None:
+    """Rigid motion (4,4) mapping ``P0`` (N,3) to ``P1`` by RANSAC + Kabsch; None if too few points."""
+    if len(P0) < fc.min_points:
         return None
-    uv = np.stack([us, vs], 1).astype(np.float64)
-    P0 = unproject(uv, label.field[0, vs, us].astype(np.float64), K)
-    P1 = P0 + label.field[1:, vs, us].T.astype(np.float64)
     try:
         return ransac_kabsch(P0, P1, iters=fc.iters, threshold=fc.threshold_m, rng=seed).T
     except GeometryError:
         return None
+
+
+def fit_motion(label: MotionFieldLabel, K: np.ndarray, fc: FitConfig, seed: int) -> np.ndarray | None:
+    """Rigid motion (4,4, camera frame, maps points at t to t2) fitted to a motion field; None if too few points."""
+    vs, us = np.nonzero(label.valid & (label.field[0] > 0))
+    uv = np.stack([us, vs], 1).astype(np.float64)
+    P0 = unproject(uv, label.field[0, vs, us].astype(np.float64), K)
+    return fit_points(P0, P0 + label.field[1:, vs, us].T.astype(np.float64), fc, seed)
 
 
 def pair_errors(T_fit: np.ndarray | None, T_gt: np.ndarray, T_cf: np.ndarray) -> tuple[float, float]:
@@ -258,21 +263,52 @@ def waving_records(labeler: Labeler, waving: list[WavingVideo], wc: WavingEvalCo
         if pairs[0].video == keep_labels:
             kept[keep_labels] = labels
         for p, lab in zip(pairs, labels):
-            T_fit = fit_motion(lab, v.K, fc, seed)
-            T_gt = gt_object_motion(v, wc.object, p.t, p.t2)
-            tse, rot = pair_errors(T_fit, T_gt, frame_pose(v, wc.frame, wc.object, p.t))
-            w_gt = so3_log(T_gt[:3, :3])
-            rec = {"video": v.name, "object": wv.object_name, "t": p.t, "trans_sq_mm2": tse, "rot_fro": rot,
-                   "fit_ok": T_fit is not None, "points": int(np.count_nonzero(lab.valid)),
-                   "deg_per_s": float(np.degrees(np.linalg.norm(w_gt)) * v.fps / (p.t2 - p.t)),
-                   "rotvec_gt": w_gt.tolist(),
-                   "rotvec_fit": (np.zeros(3) if T_fit is None else so3_log(T_fit[:3, :3])).tolist()}
-            for f in extra_frames:
-                rec[f"trans_sq_mm2@{f}"] = pair_errors(T_fit, T_gt, frame_pose(v, f, wc.object, p.t))[0]
+            rec = pair_record(v, wv.object_name, p, fit_motion(lab, v.K, fc, seed), int(np.count_nonzero(lab.valid)),
+                              wc, extra_frames)
             if p.truth is not None:
                 rec.update(field_errors(lab, p.truth))
             records.append(rec)
     return records, kept
+
+
+def pair_record(v: Video, object_name: str, p: WavingPair, T_fit: np.ndarray | None, points: int,
+                wc: WavingEvalConfig, extra_frames: Sequence[str] = ()) -> dict[str, Any]:
+    """One frame pair's record (see :func:`waving_records`) of a fitted motion."""
+    T_gt = gt_object_motion(v, wc.object, p.t, p.t2)
+    tse, rot = pair_errors(T_fit, T_gt, frame_pose(v, wc.frame, wc.object, p.t))
+    w_gt = so3_log(T_gt[:3, :3])
+    rec = {"video": v.name, "object": object_name, "t": p.t, "trans_sq_mm2": tse, "rot_fro": rot,
+           "fit_ok": T_fit is not None, "points": points,
+           "deg_per_s": float(np.degrees(np.linalg.norm(w_gt)) * v.fps / (p.t2 - p.t)),
+           "rotvec_gt": w_gt.tolist(),
+           "rotvec_fit": (np.zeros(3) if T_fit is None else so3_log(T_fit[:3, :3])).tolist()}
+    for f in extra_frames:
+        rec[f"trans_sq_mm2@{f}"] = pair_errors(T_fit, T_gt, frame_pose(v, f, wc.object, p.t))[0]
+    return rec
+
+
+def depth_lookup_split(waving: list[WavingVideo], wc: WavingEvalConfig, fc: FitConfig, seed: int,
+                       max_abs_dz: float) -> dict[str, list[dict[str, Any]]]:
+    """The direct method with the tracker's error in only one of its two effects, per pair records:
+
+    - ``tracker_pixels_exact_depth``: the tracker's end pixels, frame t2's depth read at the exact ends;
+    - ``exact_pixels_tracker_depth``: the exact end pixels, the depth read where the tracker ended.
+
+    With a window tracker the second carries most of the rotation bias: a track pulled short reads the frame-t2
+    surface at the wrong point (needs ``pair.truth``; the tracker's own track set, as :func:`exact_tracks`)."""
+    out: dict[str, list[dict[str, Any]]] = {"tracker_pixels_exact_depth": [], "exact_pixels_tracker_depth": []}
+    for wv in waving:
+        v = wv.video
+        for p in wv.pairs:
+            ex = exact_tracks(p, v.K)
+            for name, xy, at in (("tracker_pixels_exact_depth", p.tracks.points1, ex.points1),
+                                 ("exact_pixels_tracker_depth", ex.points1, p.tracks.points1)):
+                td, P0, P1 = lift_tracks(p.tracks.points0, xy, ex.valid, v.depth[p.t], v.depth[p.t2], v.K,
+                                         max_abs_dz, depth_points1=at)
+                keep = td.keep & p.mask[td.v0, td.u0]
+                out[name].append(pair_record(v, wv.object_name, p, fit_points(P0[keep], P1[keep], fc, seed),
+                                             int(keep.sum()), wc))
+    return out
 
 
 def summarize(records: list[dict[str, Any]]) -> dict[str, Any]:
@@ -342,7 +378,8 @@ def in_frame(records: list[dict[str, Any]], frame: str) -> list[dict[str, Any]]:
 def error_decomposition(labelers: dict[str, Labeler], waving: list[WavingVideo], wc: WavingEvalConfig,
                         fc: FitConfig, seed: int, tracked: dict[str, list[dict[str, Any]]]) -> dict[str, Any]:
     """Where the SE(3) errors come from: both methods with the simulator's exact tracks (:func:`exact_tracks`),
-    in the object's own frame, and both together; headline figures and the reduction of each.
+    in the object's own frame, and both together; headline figures and the reduction of each; and the direct
+    method with the tracker's error in its pixels only or in its depth lookup only (:func:`depth_lookup_split`).
 
     ``tracked``: each method's records with the tracker's tracks, with the object-frame error
     (``extra_frames=(wc.object,)``); only the exact-tracks pass labels the waving set again."""
@@ -363,6 +400,12 @@ def error_decomposition(labelers: dict[str, Labeler], waving: list[WavingVideo],
                                                      row["direct"]["translation_mse"])
         row["rotation_fro_reduction"] = reduction(row["estimator"]["rotation_fro"], row["direct"]["rotation_fro"])
         out[name] = row
+    max_abs_dz = labelers["direct"].cfg.max_abs_dz if isinstance(labelers["direct"], DirectLabeler) else 0.1
+    out["direct_depth_lookup"] = {}
+    for name, recs in depth_lookup_split(waving, wc, fc, seed, max_abs_dz).items():
+        s_ = summarize(recs)
+        out["direct_depth_lookup"][name] = {**{k: s_[k] for k in keys if k in s_},
+                                            "by_speed": by_speed(recs, wc.fast_deg_per_s)}
     return out
 
 

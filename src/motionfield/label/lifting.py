@@ -96,18 +96,21 @@ def rasterize_tracks(points0: np.ndarray, points1: np.ndarray, valid: np.ndarray
 
 
 def lift_tracks(points0: np.ndarray, points1: np.ndarray, valid: np.ndarray, depth_t: np.ndarray,
-                depth_t2: np.ndarray, K: np.ndarray,
-                max_abs_dz: float = 0.1) -> tuple[TrackDepths, np.ndarray, np.ndarray]:
+                depth_t2: np.ndarray, K: np.ndarray, max_abs_dz: float = 0.1,
+                depth_points1: np.ndarray | None = None) -> tuple[TrackDepths, np.ndarray, np.ndarray]:
     """General Flow lifting of tracks: ``P0 = unproject(u, v, Z)``, ``P1 = unproject(u', v', Z')``.
 
     ``(u, v)`` and ``(u', v')`` are the track's start and end points as given (sub-pixel once tracks are mapped
-    into a crop), ``Z`` and ``Z'`` the raw depths of frames t and t2 at their nearest pixels.
+    into a crop), ``Z`` and ``Z'`` the raw depths of frames t and t2 at their nearest pixels. ``depth_points1``
+    (default: ``points1``) is where ``Z'`` is read: a diagnostic that separates a tracker's pixel error from the
+    wrong depth it makes the lookup read (``evaluation.estimator_eval.depth_lookup_split``).
 
     Returns:
         (depth lookup with filters, ``P0`` ``N,3`` metres, ``P1`` ``N,3`` metres); rows not in ``keep`` are
         computed anyway and must be ignored.
     """
-    td = track_depths(points0, points1, valid, depth_t, depth_t2, max_abs_dz)
+    td = track_depths(points0, points1 if depth_points1 is None else depth_points1, valid, depth_t, depth_t2,
+                      max_abs_dz)
     p0, p1 = (np.asarray(p, np.float64).reshape(-1, 2) for p in (points0, points1))
     p0, p1 = (np.where(np.isfinite(p), p, 0.0) for p in (p0, p1))
     return td, unproject(p0, td.z0.astype(np.float64), K), unproject(p1, td.z1.astype(np.float64), K)

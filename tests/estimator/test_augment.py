@@ -256,3 +256,12 @@ def test_track_end_depth_off_leaves_dz_exact_and_spares_outlier_tracks(sample):
     s.follow_track_ends(cfg.track_end_depth.bg_shift_m, np.random.default_rng(2))
     assert s.end_depth_set.any()
     np.testing.assert_array_equal(s.depth1[s.end_depth_set], before[s.end_depth_set])
+
+
+def test_track_end_depth_leaves_tracks_without_a_clean_frame1_depth():
+    s = _ramp_state(0.001)
+    s.clean_depth1[12, 12] = 0.0                 # no frame-1 depth at this track's end in the clean sample...
+    s.depth1[12, 12] = 0.8                       # ...but a background value filled in (occluded_tracks)
+    s.flow[0] += 0.5
+    s.follow_track_ends([0.02, 0.02], np.random.default_rng(0))
+    assert s.depth1[12, 12] == pytest.approx(0.8)

@@ -125,7 +125,7 @@ def test_flow_scalings_registry_matches_config_names():
     assert set(FLOW_SCALINGS) == set(FLOW_SCALING_NAMES)
 
 
-def test_learned_rigid_base_trains_its_track_weights(samples, est_cfg):
+def test_learned_rigid_base_trains_its_track_weights(samples, est_cfg, tmp_path):
     """With ``motion_base: learned_rigid`` the motion head has a weight channel, the loss reaches it through the
     differentiable fit, and predict works as for the fixed bases."""
     import dataclasses
@@ -146,6 +146,26 @@ def test_learned_rigid_base_trains_its_track_weights(samples, est_cfg):
     terms["total"].backward()
     head = model.net.head_out["motion"].weight.grad
     assert torch.isfinite(head).all() and head[3].abs().sum() > 0          # the weight channel is trained
+    assert model.learned_motion_base(raw, enc) is enc.learned_cache[1]          # fitted once per output
     d, m = model.predict(b["depth"][0].numpy(), b["flow"][0].numpy(), b["mask"][0].numpy(), b["K"][0].numpy(),
                          b["valid"][0].numpy())
     assert np.isfinite(m).all() and np.abs(m).max() < 1.0
+    # a checkpoint of it round-trips (the 4-channel motion head) and predicts the same
+    path = tmp_path / "lr.pt"
+    save_checkpoint(path, {"format": CHECKPOINT_FORMAT, "format_version": CHECKPOINT_VERSION,
+                           "model": model.state_dict(), "estimator_config": to_dict(cfg),
+                           "data": {"height": 32, "width": 32}})
+    again = MotionFieldEstimator.load(path)
+    assert again.learned_base
+    d2, m2 = again.predict(b["depth"][0].numpy(), b["flow"][0].numpy(), b["mask"][0].numpy(), b["K"][0].numpy(),
+                           b["valid"][0].numpy())
+    np.testing.assert_allclose(m2, m, atol=1e-6)
+
+
+def test_a_config_dict_from_before_track_end_depth_and_base_alpha_still_loads():
+    from motionfield.estimator.model import estimator_config_from_dict
+
+    d = to_dict(EstimatorConfig())
+    del d["augment"]["track_end_depth"], d["loss"]["base_alpha"]
+    cfg = estimator_config_from_dict(d)
+    assert cfg.norm.motion_base == "rigid" and cfg.augment.track_end_depth.enabled and cfg.loss.base_alpha == 1.0

@@ -90,3 +90,5 @@ def test_gauss_newton_rigid_fit_converges_to_kabsch_with_finite_gradients_for_sy
     (R.sum() + t.sum()).backward()
     assert torch.isfinite(ws.grad).all()
     torch.testing.assert_close(so3_exp(torch.zeros(1, 3, dtype=torch.float64)), torch.eye(3, dtype=torch.float64)[None])
+    wg = w[:1, :20].clone().requires_grad_(True)
+    assert torch.autograd.gradcheck(lambda ww: rigid_gauss_newton(P[:1, :20], Q[:1, :20], ww)[0], (wg,))

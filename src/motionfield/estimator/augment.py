@@ -5,7 +5,9 @@ build from a depth camera and a point tracker: noisy frame-0 depth with holes an
 tracks (some reported invalid, some gross outliers), the noisy depth that frame 1 shows at each track's end
 (``depth1``), and possibly a subset of the object mask. Every effect is one small transform class registered
 under the name of its config block (``AugmentConfig`` fields); an :class:`Augmenter` applies the enabled ones
-in a fresh random order per sample, each with its probability. All randomness comes from the ``rng`` passed in.
+in a fresh random order per sample, each with its probability, then reads each moved track's frame-1 depth at
+its reported end (``AugState.follow_track_ends``, ``track_end_depth``). All randomness comes from the ``rng``
+passed in.
 
 Pixel-unit quantities in the config are *native* pixels (the full-resolution camera); ``AugState.px_scale``
 (model pixels per native pixel, ``fx_model / native_focal_px``) converts them (DESIGN sec. 11).
@@ -103,10 +105,16 @@ class AugState:
           stays; the depth gradient along the tracking error is added);
         - otherwise (the end left the object): background, U[bg_shift_m] behind the frame-0 depth.
 
-        Tracks without a frame-1 depth, and those in ``end_depth_set``, are left as they are.
+        ``d1`` is indexed by start pixel, so ``d1(start + e)`` is the frame-1 depth of the neighbouring track, which
+        equals frame 1's depth at ``end + e`` where the flow is locally a translation (true for the small motions of
+        one frame pair); "off the object" is judged on the frame-0 mask. The sensor effects already applied
+        (noise, quantisation) stay as they were at the true end. Tracks without a frame-1 depth, clean or noisy
+        (e.g. a background value ``occluded_tracks`` filled in), and those in ``end_depth_set``, are left as they
+        are.
         """
         e = self.flow - self.clean_flow
-        moved = self.mask & self.valid & (self.depth1 > 0) & ~self.end_depth_set & (np.abs(e).max(axis=0) > 1e-4)
+        moved = (self.mask & self.valid & (self.depth1 > 0) & (self.clean_depth1 > 0) & ~self.end_depth_set
+                 & (np.abs(e).max(axis=0) > 1e-4))
         if not moved.any():
             return
         h, w = self.shape

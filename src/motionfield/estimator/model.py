@@ -35,6 +35,7 @@ CHECKPOINT_FORMAT = "motionfield.estimator"
 CHECKPOINT_VERSION = 1
 HEADS = {"depth": 1, "motion": 3}
 BASE_CHANNELS = 6  # mask, depth, valid, du, dv, dz
+WEIGHT_FLOOR = 1e-3  # learned track weights are WEIGHT_FLOOR + (1 - WEIGHT_FLOOR) * sigmoid(logit)
 
 
 def _flow_focal(duv: torch.Tensor, K: torch.Tensor, n: NormConfig) -> torch.Tensor:
@@ -65,10 +66,12 @@ class Encoded:
         z_ref: ``B`` median input depth (m).
         base: ``B,1,Hp,Wp`` depth residual base (input depth / Z_ref where present, else 1).
         hw: the unpadded (H, W).
-        motion_base: ``B,3,Hp,Wp`` motion residual base in motion units (``norm.motion_base``; None for ``none``
-            and for a learned base).
+        motion_base: ``B,3,Hp,Wp`` motion residual base in motion units (``norm.motion_base``; zeros for ``none``,
+            None for a learned base).
         lift: what a learned base needs (unpadded depth, masked flow, track validity, K): it is computed from the
             network's track weights when decoding (None for the other bases).
+        learned_cache: (weight logits, learned base) of the last computation, so that the loss and the decoding of
+            the same outputs fit once.
     """
 
     x: torch.Tensor
@@ -77,6 +80,7 @@ class Encoded:
     hw: tuple[int, int]
     motion_base: torch.Tensor | None = None
     lift: tuple[torch.Tensor, torch.Tensor, torch.Tensor, torch.Tensor] | None = None
+    learned_cache: tuple[torch.Tensor, torch.Tensor] | None = None
 
 
 def intrinsics_channels(K: np.ndarray, H: int, W: int, variant: str, f_ref: float) -> np.ndarray:
@@ -194,12 +198,16 @@ class MotionFieldEstimator(nn.Module):
         other bases."""
         if enc.lift is None:
             return None
+        if enc.learned_cache is not None and enc.learned_cache[0] is raw["weight"]:
+            return enc.learned_cache[1]
         H, W = enc.hw
         depth, fl, tvalid, K = enc.lift
-        weight = torch.sigmoid(raw["weight"][:, 0, :H, :W].double())
+        # floored: the fit is invariant to a common scale of the weights, so its gradient grows as 1 / sum(w)
+        weight = WEIGHT_FLOOR + (1.0 - WEIGHT_FLOOR) * torch.sigmoid(raw["weight"][:, 0, :H, :W].double())
         mb = LEARNED_BASES[self.cfg.norm.motion_base](depth, fl, tvalid, K, enc.z_ref, self.cfg.norm.motion_unit,
                                                        weight=weight)
-        return _pad_to(mb, *enc.x.shape[-2:])
+        enc.learned_cache = (raw["weight"], _pad_to(mb, *enc.x.shape[-2:]))
+        return enc.learned_cache[1]
 
     def decode(self, raw: dict[str, torch.Tensor], enc: Encoded) -> tuple[torch.Tensor, torch.Tensor]:
         """Physical outputs (F_depth ``B,H,W`` m, F_motion ``B,3,H,W`` m) of the raw outputs (not masked)."""

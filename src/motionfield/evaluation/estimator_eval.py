@@ -295,7 +295,10 @@ def depth_lookup_split(waving: list[WavingVideo], wc: WavingEvalConfig, fc: FitC
     - ``exact_pixels_tracker_depth``: the exact end pixels, the depth read where the tracker ended.
 
     With a window tracker the second carries most of the rotation bias: a track pulled short reads the frame-t2
-    surface at the wrong point (needs ``pair.truth``; the tracker's own track set, as :func:`exact_tracks`)."""
+    surface at the wrong point (needs ``pair.truth``; the tracker's own track set, as :func:`exact_tracks`). The
+    fit is on the tracks themselves (no per-pixel averaging); with dense tracks (one per pixel, from its centre)
+    that is the direct labeler's field, and the same fit with both ends exact / both from the tracker gives the
+    decomposition's direct rows (measured: 0.254 / 0.746 mm^2 on the tiny waving set)."""
     out: dict[str, list[dict[str, Any]]] = {"tracker_pixels_exact_depth": [], "exact_pixels_tracker_depth": []}
     for wv in waving:
         v = wv.video

@@ -18,6 +18,8 @@ def _copy_tracked(dst: Path) -> None:
     files = subprocess.run(["git", "ls-files", "-co", "--exclude-standard"], cwd=REPO_ROOT, check=True,
                            capture_output=True, text=True).stdout.splitlines()
     for f in files:
+        if f == "dvc.lock":   # a local `make run` leaves one (untracked): the copy must start without a lock
+            continue
         src = REPO_ROOT / f
         if src.is_file():
             (dst / f).parent.mkdir(parents=True, exist_ok=True)

@@ -212,3 +212,15 @@ def test_intrinsics_map_errors():
         intrinsics_map(K, 0, 8)
     with pytest.raises(GeometryError, match="K"):
         intrinsics_map(np.full((3, 3), np.nan), 8, 8)
+
+
+def test_sample_on_mask_non_square_bilinear_and_nearest_mask_fallback():
+    from motionfield.geometry import sample_on_mask
+
+    H, W = 4, 6
+    field = np.arange(H * W, dtype=np.float64).reshape(1, H, W)      # value = 6 v + u: linear
+    mask = np.ones((H, W), bool)
+    np.testing.assert_allclose(sample_on_mask(field, mask, np.array([[4.5, 2.25]]))[:, 0], [6 * 2.25 + 4.5])
+    lone = np.zeros((H, W), bool)
+    lone[1, 5] = True                                                 # one mask pixel, far from the query
+    np.testing.assert_allclose(sample_on_mask(field, lone, np.array([[0.0, 3.0]]))[:, 0], [11.0])

@@ -24,6 +24,7 @@ import numpy as np
 from scipy import fft as sfft
 
 from motionfield.estimator.config import TRANSFORM_FIELDS, AugmentConfig
+from motionfield.geometry import sample_on_mask
 
 
 @dataclass
@@ -125,19 +126,8 @@ class AugState:
         ok = self.object_mask & (d1 > 0)
         on = (nx >= 0) & (nx < w) & (ny >= 0) & (ny < h)
         on[on] = ok[ny[on], nx[on]]
-        x0 = np.clip(np.floor(qx).astype(np.int64), 0, max(w - 2, 0))
-        y0 = np.clip(np.floor(qy).astype(np.int64), 0, max(h - 2, 0))
-        fx, fy = np.clip(qx - x0, 0.0, 1.0), np.clip(qy - y0, 0.0, 1.0)
-        acc, wsum = np.zeros(ys.size), np.zeros(ys.size)
-        for dx, dy, wt in ((0, 0, (1 - fx) * (1 - fy)), (1, 0, fx * (1 - fy)), (0, 1, (1 - fx) * fy), (1, 1, fx * fy)):
-            xx, yy = np.minimum(x0 + dx, w - 1), np.minimum(y0 + dy, h - 1)
-            wt = wt * ok[yy, xx]
-            acc += wt * d1[yy, xx]
-            wsum += wt
-        nx_, ny_ = np.clip(nx, 0, w - 1), np.clip(ny, 0, h - 1)
-        at_q = np.where(wsum > 1e-9, acc / np.maximum(wsum, 1e-12), d1[ny_, nx_])
-        add = (at_q - d1[ys, xs]).astype(np.float32)
-        self.depth1[ys[on], xs[on]] += add[on]
+        at_q = sample_on_mask(d1[None], ok, np.stack([qx[on], qy[on]], 1))[:, 0]
+        self.depth1[ys[on], xs[on]] += (at_q - d1[ys[on], xs[on]]).astype(np.float32)
         off_y, off_x = ys[~on], xs[~on]
         z0 = self.depth0[off_y, off_x]
         bg = z0 + rng.uniform(*bg_shift_m, size=off_y.size).astype(np.float32)

@@ -115,50 +115,43 @@ def base_affine(depth, flow, valid, K, z_ref, motion_unit, iters: int = 6, ridge
     return _to_image(out, w0, depth.shape, flow.dtype)
 
 
-def base_rigid(depth, flow, valid, K, z_ref, motion_unit, iters: int = 6, cauchy_c: float = 2.4,
-               min_scale: float = 0.05) -> torch.Tensor:
-    """Robust rigid fit of the lifted tracks (see the module docstring), evaluated on every pixel; 0 where an
-    object has fewer than 3 valid tracks."""
-    B = depth.shape[0]
-    dt = torch.float64
-    X0, D = lifted_tracks(depth, flow, K, z_ref)
-    w0 = valid.to(dt).reshape(B, -1)
-    P = X0.reshape(B, 3, -1).transpose(1, 2)
-    Q = P + D.reshape(B, 3, -1).transpose(1, 2)
-    on = w0[..., None] > 0
-    P, Q = torch.where(on, P, 0.0), torch.where(on, Q, 0.0)
-    w = w0
-    for _ in range(iters):
-        R, t = weighted_kabsch(P, Q, w)
-        r = torch.linalg.norm(P @ R.transpose(1, 2) + t[:, None] - Q, dim=2) / motion_unit
-        w = _cauchy_weights(w0, r, cauchy_c, min_scale)
-    Xa = _field_points(depth, K, z_ref)
-    out = (Xa @ R.transpose(1, 2) + t[:, None] - Xa) / motion_unit
-    return _to_image(out, w0, depth.shape, flow.dtype)
-
-
-def base_learned_rigid(depth, flow, valid, K, z_ref, motion_unit, weight: torch.Tensor, iters: int = 6,
-                       cauchy_c: float = 2.4, min_scale: float = 0.05) -> torch.Tensor:
-    """Robust rigid fit of the lifted tracks with the track weights ``valid * weight`` (``weight`` B,H,W in
-    [0, 1], from the network), evaluated on every pixel; differentiable in ``weight``. Each iteration is one
-    Gauss-Newton step followed by Cauchy reweighting (the Cauchy factors are not differentiated)."""
+def _robust_rigid(depth, flow, valid, K, z_ref, motion_unit, weight: torch.Tensor | None, iters: int,
+                  cauchy_c: float, min_scale: float) -> torch.Tensor:
+    """IRLS rigid fit of the lifted tracks, evaluated on every pixel (0 where an object has fewer than 3 valid
+    tracks). Track weights: ``valid`` (x ``weight`` B,H,W when given) x Cauchy factors of the residuals. Without
+    ``weight`` each iteration is a weighted Kabsch (SVD); with it a Gauss-Newton step
+    (:func:`rigid_gauss_newton`), differentiable in ``weight`` (the Cauchy factors are not differentiated)."""
     B = depth.shape[0]
     dt = torch.float64
     X0, D = lifted_tracks(depth, flow, K, z_ref)
     m = valid.to(dt).reshape(B, -1)
-    w0 = m * weight.to(dt).reshape(B, -1)
+    w0 = m if weight is None else m * weight.to(dt).reshape(B, -1)
     P = X0.reshape(B, 3, -1).transpose(1, 2)
     Q = P + D.reshape(B, 3, -1).transpose(1, 2)
     on = m[..., None] > 0
     P, Q = torch.where(on, P, 0.0), torch.where(on, Q, 0.0)
     w, R = w0, None
     for _ in range(iters):
-        R, t = rigid_gauss_newton(P, Q, w, R)
+        R, t = weighted_kabsch(P, Q, w) if weight is None else rigid_gauss_newton(P, Q, w, R)
         r = torch.linalg.norm(P @ R.transpose(1, 2) + t[:, None] - Q, dim=2) / motion_unit
         w = w0 * _cauchy_weights(m, r.detach(), cauchy_c, min_scale)
     Xa = _field_points(depth, K, z_ref)
     out = (Xa @ R.transpose(1, 2) + t[:, None] - Xa) / motion_unit
     return _to_image(out, m, depth.shape, flow.dtype)
+
+
+def base_rigid(depth, flow, valid, K, z_ref, motion_unit, iters: int = 6, cauchy_c: float = 2.4,
+               min_scale: float = 0.05) -> torch.Tensor:
+    """Robust rigid fit of the lifted tracks (see the module docstring), evaluated on every pixel; 0 where an
+    object has fewer than 3 valid tracks."""
+    return _robust_rigid(depth, flow, valid, K, z_ref, motion_unit, None, iters, cauchy_c, min_scale)
+
+
+def base_learned_rigid(depth, flow, valid, K, z_ref, motion_unit, weight: torch.Tensor, iters: int = 6,
+                       cauchy_c: float = 2.4, min_scale: float = 0.05) -> torch.Tensor:
+    """Robust rigid fit of the lifted tracks with the track weights ``valid * weight`` (``weight`` B,H,W in
+    [0, 1], from the network), evaluated on every pixel; differentiable in ``weight``."""
+    return _robust_rigid(depth, flow, valid, K, z_ref, motion_unit, weight, iters, cauchy_c, min_scale)
 
 
 #: ``estimator.norm.motion_base`` name -> base function (depth, flow, valid, K, z_ref, motion_unit) -> B,3,H,W.

@@ -314,8 +314,9 @@ def depth_lookup_split(waving: list[WavingVideo], wc: WavingEvalConfig, fc: FitC
     return out
 
 
-def summarize(records: list[dict[str, Any]]) -> dict[str, Any]:
-    """Mean / median translation MSE (mm^2) and rotation error over pairs, overall and per object."""
+def summarize(records: list[dict[str, Any]], fast_deg_per_s: float | None = None) -> dict[str, Any]:
+    """Mean / median translation MSE (mm^2) and rotation error over pairs, overall and per object; the rotation
+    gain when the records carry rotation vectors, and ``by_speed`` (:func:`by_speed`) given ``fast_deg_per_s``."""
     def stats(rs: list[dict[str, Any]]) -> dict[str, float]:
         t = np.array([r["trans_sq_mm2"] for r in rs])
         r_ = np.array([r["rot_fro"] for r in rs])
@@ -335,6 +336,8 @@ def summarize(records: list[dict[str, Any]]) -> dict[str, Any]:
     out: dict[str, Any] = stats(records)
     if all("rotvec_gt" in r for r in records):
         out["rotation_gain"] = rotation_gain(records)
+    if fast_deg_per_s is not None:
+        out["by_speed"] = by_speed(records, fast_deg_per_s)
     objs = sorted({r["object"] for r in records})
     out["per_object"] = {o: stats([r for r in records if r["object"] == o]) for o in objs}
     return out
@@ -385,30 +388,28 @@ def error_decomposition(labelers: dict[str, Labeler], waving: list[WavingVideo],
     method with the tracker's error in its pixels only or in its depth lookup only (:func:`depth_lookup_split`).
 
     ``tracked``: each method's records with the tracker's tracks, with the object-frame error
-    (``extra_frames=(wc.object,)``); only the exact-tracks pass labels the waving set again."""
+    (``extra_frames=(wc.object,)``); only the exact-tracks pass labels the waving set again. ``labelers["direct"]``
+    is a :class:`DirectLabeler` (its ``max_abs_dz`` filters the depth-lookup split)."""
     exact = [dataclasses.replace(wv, pairs=[dataclasses.replace(p, tracks=exact_tracks(p, wv.video.K))
                                             for p in wv.pairs]) for wv in waving]
     exact_rec = {m: waving_records(labelers[m], exact, wc, fc, seed, extra_frames=(wc.object,))[0] for m in METHODS}
-    keys = ("translation_mse", "translation_mse_median", "rotation_fro", "rotation_gain", "field_epe_mm")
+    keys = ("translation_mse", "translation_mse_median", "rotation_fro", "rotation_gain", "field_epe_mm", "by_speed")
     out: dict[str, Any] = {}
     for name, recs in (("exact_tracks", exact_rec),
                        ("object_frame", {m: in_frame(tracked[m], wc.object) for m in METHODS}),
                        ("exact_tracks_object_frame", {m: in_frame(exact_rec[m], wc.object) for m in METHODS})):
         row: dict[str, Any] = {}
         for m in METHODS:
-            s_ = summarize(recs[m])
+            s_ = summarize(recs[m], wc.fast_deg_per_s)
             row[m] = {k: s_[k] for k in keys if k in s_}
-            row[m]["by_speed"] = by_speed(recs[m], wc.fast_deg_per_s)
         row["translation_mse_reduction"] = reduction(row["estimator"]["translation_mse"],
                                                      row["direct"]["translation_mse"])
         row["rotation_fro_reduction"] = reduction(row["estimator"]["rotation_fro"], row["direct"]["rotation_fro"])
         out[name] = row
-    max_abs_dz = labelers["direct"].cfg.max_abs_dz if isinstance(labelers["direct"], DirectLabeler) else 0.1
     out["direct_depth_lookup"] = {}
-    for name, recs in depth_lookup_split(waving, wc, fc, seed, max_abs_dz).items():
-        s_ = summarize(recs)
-        out["direct_depth_lookup"][name] = {**{k: s_[k] for k in keys if k in s_},
-                                            "by_speed": by_speed(recs, wc.fast_deg_per_s)}
+    for name, recs in depth_lookup_split(waving, wc, fc, seed, labelers["direct"].cfg.max_abs_dz).items():
+        s_ = summarize(recs, wc.fast_deg_per_s)
+        out["direct_depth_lookup"][name] = {k: s_[k] for k in keys if k in s_}
     return out
 
 
@@ -462,8 +463,7 @@ def run(cfg: Any, ctx: Any) -> dict[str, float]:
             records[name], k = waving_records(lab, waving, ec.waving, ec.fit, seed, keep_labels=fig_video,
                                               extra_frames=(ec.waving.object,) if decompose else ())
             kept[name] = k.get(fig_video, [])
-            result["waving"][name] = summarize(records[name])
-            result["waving"][name]["by_speed"] = by_speed(records[name], ec.waving.fast_deg_per_s)
+            result["waving"][name] = summarize(records[name], ec.waving.fast_deg_per_s)
         w = result["waving"]
         w["common"] = common_pairs(records)
         w["translation_mse_reduction"] = reduction(w["estimator"]["translation_mse"], w["direct"]["translation_mse"])

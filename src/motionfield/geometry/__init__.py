@@ -17,6 +17,7 @@ from motionfield.geometry.camera import (
     pixel_grid,
     project,
     resize_K,
+    sample_on_mask,
     square_box_around_mask,
     unproject,
 )
@@ -42,7 +43,8 @@ from motionfield.geometry.se3 import (
 
 __all__ = [
     "INTRINSICS_MAP_CHANNELS", "K_from_fov", "check_K", "crop_K", "crop_resize", "crop_resize_K",
-    "depth_to_points", "intrinsics_map", "make_K", "pixel_grid", "project", "resize_K", "square_box_around_mask",
+    "depth_to_points", "intrinsics_map", "make_K", "pixel_grid", "project", "resize_K", "sample_on_mask",
+    "square_box_around_mask",
     "unproject",
     "GeometryError",
     "FitResult", "kabsch", "ransac_kabsch",

@@ -189,6 +189,38 @@ def crop_resize(image, box, out_hw: tuple[int, int], interp: str = "linear") -> 
     return out.reshape((h2, w2) + image.shape[2:])
 
 
+def sample_on_mask(field: np.ndarray, mask: np.ndarray, uv: np.ndarray) -> np.ndarray:
+    """Sample a ``C,H,W`` field (defined on the ``H,W`` bool ``mask``) at ``N,2`` pixel coordinates (u, v) -> ``N,C``.
+
+    Bilinear over the four neighbours that lie on the mask (weights renormalised); where none does, the value
+    of the nearest mask pixel. Coordinates are clamped to the image.
+    """
+    from scipy import ndimage
+
+    C, H, W = field.shape
+    uv = np.asarray(uv, np.float64).reshape(-1, 2)
+    u = np.clip(uv[:, 0], 0.0, W - 1.0)
+    v = np.clip(uv[:, 1], 0.0, H - 1.0)
+    u0 = np.clip(np.floor(u).astype(np.int64), 0, max(W - 2, 0))
+    v0 = np.clip(np.floor(v).astype(np.int64), 0, max(H - 2, 0))
+    fu, fv = u - u0, v - v0
+    acc = np.zeros((uv.shape[0], C))
+    wsum = np.zeros(uv.shape[0])
+    m = mask.astype(np.float64)
+    for du, dv, w in ((0, 0, (1 - fu) * (1 - fv)), (1, 0, fu * (1 - fv)), (0, 1, (1 - fu) * fv), (1, 1, fu * fv)):
+        uu, vv = np.minimum(u0 + du, W - 1), np.minimum(v0 + dv, H - 1)
+        ww = w * m[vv, uu]
+        acc += ww[:, None] * field[:, vv, uu].T
+        wsum += ww
+    out = acc / np.maximum(wsum, 1e-12)[:, None]
+    lost = wsum <= 1e-9
+    if lost.any() and mask.any():
+        _, (iv, iu) = ndimage.distance_transform_edt(~mask, return_indices=True)
+        nu, nv = np.rint(u[lost]).astype(np.int64), np.rint(v[lost]).astype(np.int64)
+        out[lost] = field[:, iv[nv, nu], iu[nv, nu]].T
+    return out
+
+
 def square_box_around_mask(mask, margin: float = 0.15, min_size: int = 16) -> tuple[int, int, int, int]:
     """Integer square box (x0, y0, x1, y1) (pixel edges) centred on the bounding box of a boolean mask (H, W).
 

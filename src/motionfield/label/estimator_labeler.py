@@ -23,7 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from motionfield.config import check
-from motionfield.geometry import crop_resize, crop_resize_K, square_box_around_mask
+from motionfield.geometry import crop_resize, crop_resize_K, sample_on_mask, square_box_around_mask
 from motionfield.label.labelers import LABELERS, Labeler, MotionFieldLabel, _check_pair
 from motionfield.label.lifting import track_depths
 from motionfield.label.trackers import Tracks
@@ -137,36 +137,6 @@ def rasterize_in_crop(crop: Crop, uv0: np.ndarray, duv: np.ndarray, dz: np.ndarr
     flow.reshape(3, -1)[:, hit] = (sums[:, hit] / count[hit]).astype(np.float32)
     valid.reshape(-1)[hit] = True
     return flow, valid
-
-
-def sample_on_mask(field: np.ndarray, mask: np.ndarray, uv: np.ndarray) -> np.ndarray:
-    """Sample a ``C,S,S`` field (defined on the ``S,S`` bool ``mask``) at ``N,2`` crop coordinates -> ``N,C``.
-
-    Bilinear over the four neighbours that lie on the mask (weights renormalised); where none does, the value
-    of the nearest mask pixel. Coordinates are clamped to the crop.
-    """
-    from scipy import ndimage
-
-    C, S, _ = field.shape
-    uv = np.clip(np.asarray(uv, np.float64), 0.0, S - 1.0)
-    u0 = np.clip(np.floor(uv[:, 0]).astype(np.int64), 0, S - 2)
-    v0 = np.clip(np.floor(uv[:, 1]).astype(np.int64), 0, S - 2)
-    fu, fv = uv[:, 0] - u0, uv[:, 1] - v0
-    acc = np.zeros((uv.shape[0], C))
-    wsum = np.zeros(uv.shape[0])
-    m = mask.astype(np.float64)
-    for du, dv, w in ((0, 0, (1 - fu) * (1 - fv)), (1, 0, fu * (1 - fv)), (0, 1, (1 - fu) * fv), (1, 1, fu * fv)):
-        ww = w * m[v0 + dv, u0 + du]
-        acc += ww[:, None] * field[:, v0 + dv, u0 + du].T
-        wsum += ww
-    out = acc / np.maximum(wsum, 1e-12)[:, None]
-    lost = wsum <= 1e-9
-    if lost.any():
-        _, (iv, iu) = ndimage.distance_transform_edt(~mask, return_indices=True)
-        nu = np.rint(uv[lost, 0]).astype(np.int64)
-        nv = np.rint(uv[lost, 1]).astype(np.int64)
-        out[lost] = field[:, iv[nv, nu], iu[nv, nu]].T
-    return out
 
 
 # ---------------------------------------------------------------------------------------------- labeler

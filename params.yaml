@@ -611,12 +611,16 @@ label:
     direct:
       max_abs_dz: 0.1
       dense: true
+      depth_lookup: nearest
+      depth_edge_tol_m: 0.01
     estimator:
       checkpoint: models/estimator/best.pt
       resolution: 0
       crop_margin: 0.15
       min_crop_px: 16
       max_abs_dz: 0.1
+      depth_lookup: bilinear
+      depth_edge_tol_m: 0.01
       dense: true
       device: auto
       batch_size: 32
@@ -700,12 +704,16 @@ eval_estimator:
     crop_margin: 0.15
     min_crop_px: 16
     max_abs_dz: 0.1
+    depth_lookup: bilinear
+    depth_edge_tol_m: 0.01
     dense: true
     device: auto
     batch_size: 32
   direct:
     max_abs_dz: 0.1
     dense: true
+    depth_lookup: nearest
+    depth_edge_tol_m: 0.01
 policy:
   task: rotate
   labeler: estimator

@@ -74,9 +74,13 @@ estimator:
   crop_margin: 0.15
   min_crop_px: 16
   max_abs_dz: 0.1
+  depth_lookup: bilinear
+  depth_edge_tol_m: 0.01
   dense: true
   device: auto
   batch_size: 32
 direct:
   max_abs_dz: 0.1
   dense: true
+  depth_lookup: nearest
+  depth_edge_tol_m: 0.01

@@ -80,12 +80,16 @@ labeler:
   direct:
     max_abs_dz: 0.1
     dense: true
+    depth_lookup: nearest       # the authors' parser (General Flow); bilinear = edge-aware, as the estimator
+    depth_edge_tol_m: 0.01
   estimator:
     checkpoint: models/estimator/best.pt
     resolution: 0
     crop_margin: 0.15
     min_crop_px: 16
     max_abs_dz: 0.1
+    depth_lookup: bilinear      # dz read edge-aware bilinear at the track's sub-pixel end (nearest: as direct)
+    depth_edge_tol_m: 0.01
     dense: true
     device: auto
     batch_size: 32

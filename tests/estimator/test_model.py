@@ -112,10 +112,14 @@ def test_flow3d_from_frames_looks_up_the_nearest_frame1_pixel():
     fl[0] += 1.2                  # one column right (rounded)
     fl[1, 2, 2] = 0.6             # (2,2) -> row 3, col 3
     fl[0, 1, 1] = np.nan
-    flow, valid = flow3d_from_frames(d0, d1, fl)
+    flow, valid = flow3d_from_frames(d0, d1, fl, lookup="nearest")
     assert not valid[0, 0] and not valid[1, 1] and not valid[:, 4].any()       # hole, NaN, leaves the image
     assert flow[2, 2, 2] == pytest.approx(d1[3, 3] - 0.5) and flow[2, 1, 2] == pytest.approx(d1[1, 3] - 0.5)
     assert not valid[3, 3] and not flow[:, ~valid].any()                       # lands on the frame-1 hole (3, 4)
+    fb, vb = flow3d_from_frames(d0, d1, fl)           # default: edge-aware bilinear; 10 cm per column is an edge
+    assert (vb == valid).all() and fb[2, 1, 2] == pytest.approx(flow[2, 1, 2])
+    fb, vb = flow3d_from_frames(d0, d1, fl, edge_tol_m=0.2)   # a ramp: end (3.2, 1) reads 0.8 col 3 + 0.2 col 4
+    assert (vb == valid).all() and fb[2, 1, 2] == pytest.approx(0.8 * d1[1, 3] + 0.2 * d1[1, 4] - 0.5)
 
 
 def test_flow_scalings_registry_matches_config_names():
@@ -169,3 +173,23 @@ def test_a_config_dict_from_before_track_end_depth_and_base_alpha_still_loads():
     del d["augment"]["track_end_depth"], d["loss"]["base_alpha"]
     cfg = estimator_config_from_dict(d)
     assert cfg.norm.motion_base == "rigid" and cfg.augment.track_end_depth.enabled and cfg.loss.base_alpha == 1.0
+
+
+def test_residual_gain_zero_gives_the_rigid_motion_base_alone():
+    model = MotionFieldEstimator(_cfg())
+    assert model.cfg.norm.motion_base == "rigid"
+    H, W = 24, 24
+    depth = np.full((H, W), 0.5, np.float32)
+    mask = np.ones((H, W), bool)
+    flow = np.zeros((3, H, W), np.float32)
+    flow[0] = 1.0                                            # every track 1 px right, no depth change
+    K = np.array([[200.0, 0, 12], [0, 200.0, 12], [0, 0, 1]])
+    _, m_full = model.predict(depth, flow, mask, K)
+    model.residual_gain = 0.0
+    try:
+        _, m_base = model.predict(depth, flow, mask, K)
+    finally:
+        model.residual_gain = 1.0
+    np.testing.assert_allclose(m_base[0], 0.5 / 200.0, rtol=1e-4)   # the rigid fit: a 2.5 mm translation in x
+    np.testing.assert_allclose(m_base[1:], 0.0, atol=1e-7)
+    assert np.abs(m_full - m_base).max() > 1e-5                     # the untrained residual is not zero

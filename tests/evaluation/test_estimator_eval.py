@@ -128,6 +128,14 @@ def test_eval_estimator_stage_writes_metrics_plots_and_ablation(tmp_path):
     for part in ("tracker_pixels_exact_depth", "exact_pixels_tracker_depth"):
         d = w["decomposition"]["direct_depth_lookup"][part]
         assert d["translation_mse"] >= 0 and d["by_speed"]["slow"]["pairs"] + d["by_speed"]["fast"]["pairs"] == 8
+    base = w["decomposition"]["estimator_base_only"]
+    assert set(base) == {"tracker", "exact_tracks"} and base["tracker"]["translation_mse"] >= 0
+    lk = w["decomposition"]["depth_lookup"]
+    assert lk["direct_bilinear"]["translation_mse"] >= 0
+    floor = lk["exact_tracks_clean_depth"]
+    assert set(floor) == {"nearest", "bilinear"}
+    # exact tracks on clean depth: only the lookup is left, and the bilinear one reads the plane exactly
+    assert floor["bilinear"]["translation_mse"] <= floor["nearest"]["translation_mse"] + 1e-9
     # the plate's exact tracks + the clean-ish synthetic depth: direct is near exact
     assert w["decomposition"]["exact_tracks"]["direct"]["translation_mse"] <= w["direct"]["translation_mse"] + 1e-9
     assert w["estimator"]["field_epe_mm"] > 0 and w["direct"]["depth_err_mm"] >= 0

@@ -256,3 +256,38 @@ def test_lift_tracks_can_read_the_frame_t2_depth_elsewhere():
     assert Q1[0, 2] == pytest.approx(0.55)                       # depth read at column 5 instead
     np.testing.assert_allclose(Q1[:, :2] / Q1[:, 2:], P1[:, :2] / P1[:, 2:])   # same pixels (rays)
     assert td2.keep.all()
+
+
+def test_edge_aware_bilinear_lookup_reads_the_surface_not_the_edge_or_hole():
+    from motionfield.label.lifting import edge_aware_bilinear, track_depths
+
+    d = (0.5 + 0.01 * np.arange(20, dtype=np.float32))[None, :].repeat(20, 0)   # a ramp: 1 cm per column
+    d[:, 15:] = 0.9                                                              # a depth edge at column 15
+    d[10, 4] = 0.0                                                               # a hole
+    pts = np.array([[6.3, 5.0], [14.4, 5.0], [4.0, 10.0], [3.4, 10.2]])
+    near = d[np.rint(pts[:, 1]).astype(int), np.rint(pts[:, 0]).astype(int)]
+    z = edge_aware_bilinear(pts, d, near, edge_tol_m=0.02)
+    assert z[0] == pytest.approx(0.563, abs=1e-6)          # between columns 6 and 7 (nearest: 0.56)
+    assert z[1] == pytest.approx(0.64, abs=1e-6)           # the background at column 15 is not mixed in
+    assert z[2] == 0.0                                     # the nearest pixel is a hole: stays a hole
+    assert z[3] == pytest.approx(0.53 + 0.01 * 0.08 / 0.68, abs=1e-6)   # next to the hole: the 3 others only
+    p0 = np.array([[6.0, 5.0]])
+    valid = np.ones(1, bool)
+    tn = track_depths(p0, p0 + [0.3, 0.0], valid, d, d)
+    tb = track_depths(p0, p0 + [0.3, 0.0], valid, d, d, lookup="bilinear")
+    assert tn.z1[0] - tn.z0[0] == 0.0                      # nearest: a 0.3 px move reads no depth change
+    assert tb.z1[0] - tb.z0[0] == pytest.approx(0.003, abs=1e-6)
+    with pytest.raises(ValueError, match="depth lookup"):
+        track_depths(p0, p0, valid, d, d, lookup="cubic")
+
+
+def test_labeler_configs_check_the_depth_lookup():
+    from motionfield.config import ConfigError
+    from motionfield.label.estimator_labeler import EstimatorLabelerConfig
+    from motionfield.label.labelers import DirectConfig
+
+    assert DirectConfig().depth_lookup == "nearest" and EstimatorLabelerConfig().depth_lookup == "bilinear"
+    with pytest.raises(ConfigError, match="depth_lookup"):
+        DirectConfig(depth_lookup="linear")
+    with pytest.raises(ConfigError, match="depth_edge_tol_m"):
+        EstimatorLabelerConfig(depth_edge_tol_m=0.0)

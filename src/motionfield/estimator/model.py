@@ -29,7 +29,7 @@ from motionfield.config import ConfigError
 from motionfield.estimator.config import EstimatorConfig, NormConfig
 from motionfield.estimator.motion_base import LEARNED_BASES, MOTION_BASES
 from motionfield.estimator.unet import UNet
-from motionfield.geometry import INTRINSICS_MAP_CHANNELS, intrinsics_map
+from motionfield.geometry import DEPTH_LOOKUPS, INTRINSICS_MAP_CHANNELS, edge_aware_bilinear, intrinsics_map
 
 CHECKPOINT_FORMAT = "motionfield.estimator"
 CHECKPOINT_VERSION = 1
@@ -90,16 +90,22 @@ def intrinsics_channels(K: np.ndarray, H: int, W: int, variant: str, f_ref: floa
 
 
 def flow3d_from_frames(depth0: np.ndarray, depth1_frame: np.ndarray, flow_uv: np.ndarray,
-                       track_valid: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+                       track_valid: np.ndarray | None = None, lookup: str = "bilinear", edge_tol_m: float = 0.01
+                       ) -> tuple[np.ndarray, np.ndarray]:
     """The estimator's flow input from two depth frames and pixel tracks.
 
     Args:
         depth0: ``H,W`` frame-0 depth (m, 0 = hole). depth1_frame: ``H1,W1`` frame-1 depth (m, 0 = hole).
         flow_uv: ``2,H,W`` pixel tracks (du, dv) from frame 0 to frame 1 (px). track_valid: ``H,W`` bool or None.
+        lookup: how the frame-1 depth is read at the track end: ``bilinear`` (edge-aware, within ``edge_tol_m`` of
+            the nearest pixel's depth; the estimator labeler's default) or ``nearest``.
     Returns:
-        flow (3,H,W) float32 = (du, dv, dz) with dz = frame-1 depth at the nearest pixel of the track end minus
-        depth0 (0 where invalid), and valid (H,W) bool: the track is valid, both depths exist, the end is inside.
+        flow (3,H,W) float32 = (du, dv, dz) with dz = frame-1 depth at the track end minus depth0 (0 where
+        invalid), and valid (H,W) bool: the track is valid, both depths exist, the end (its nearest pixel) is
+        inside.
     """
+    if lookup not in DEPTH_LOOKUPS:
+        raise ValueError(f"depth lookup {lookup!r}: must be one of {DEPTH_LOOKUPS}")
     depth0 = np.asarray(depth0, dtype=np.float32)
     d1 = np.asarray(depth1_frame, dtype=np.float32)
     flow_uv = np.asarray(flow_uv, dtype=np.float32)
@@ -112,6 +118,9 @@ def flow3d_from_frames(depth0: np.ndarray, depth1_frame: np.ndarray, flow_uv: np
     inside = (u1 >= 0) & (u1 < d1.shape[1]) & (v1 >= 0) & (v1 < d1.shape[0])
     z1 = np.zeros((H, W), dtype=np.float32)
     z1[inside] = d1[v1[inside], u1[inside]]
+    if lookup == "bilinear":
+        ends = np.stack([(u + fu)[inside], (v + fv)[inside]], 1)
+        z1[inside] = edge_aware_bilinear(ends, d1, z1[inside], edge_tol_m)
     valid = finite & inside & (depth0 > 0) & (z1 > 0)
     if track_valid is not None:
         valid &= np.asarray(track_valid, dtype=bool)
@@ -126,7 +135,13 @@ def _pad_to(t: torch.Tensor, hp: int, wp: int) -> torch.Tensor:
 
 class MotionFieldEstimator(nn.Module):
     """Dual-head U-Net estimator. ``predict`` / ``predict_batch`` for users; ``encode`` / ``forward`` /
-    ``decode`` / ``targets`` for training (the same scaling code on both paths)."""
+    ``decode`` / ``targets`` for training (the same scaling code on both paths).
+
+    ``residual_gain`` (1; not saved) scales the motion head's residual in :meth:`decode`: 0 gives the motion base
+    alone, which diagnoses what the network adds to its classical base (``eval_estimator``
+    ``waving.decomposition.estimator_base_only``)."""
+
+    residual_gain: float = 1.0
 
     def __init__(self, cfg: EstimatorConfig):
         super().__init__()
@@ -215,7 +230,7 @@ class MotionFieldEstimator(nn.Module):
         H, W = enc.hw
         zr = enc.z_ref[:, None, None, None]
         depth = zr * (enc.base + n.depth_unit * raw["depth"].float())
-        motion = zr * n.motion_unit * (raw["motion"].float() + self._motion_base(enc, raw))
+        motion = zr * n.motion_unit * (self.residual_gain * raw["motion"].float() + self._motion_base(enc, raw))
         return depth[:, 0, :H, :W], motion[:, :, :H, :W]
 
     def targets(self, gt_depth: torch.Tensor, gt_motion: torch.Tensor, enc: Encoded) -> dict[str, torch.Tensor]:

@@ -5,6 +5,7 @@ centres at integer coordinates; ``T_ab`` (4, 4) maps frame b to frame a. Bad or 
 ``GeometryError`` (a ValueError).
 """
 from motionfield.geometry.camera import (
+    DEPTH_LOOKUPS,
     INTRINSICS_MAP_CHANNELS,
     K_from_fov,
     check_K,
@@ -12,6 +13,7 @@ from motionfield.geometry.camera import (
     crop_resize,
     crop_resize_K,
     depth_to_points,
+    edge_aware_bilinear,
     intrinsics_map,
     make_K,
     pixel_grid,
@@ -42,8 +44,8 @@ from motionfield.geometry.se3 import (
 )
 
 __all__ = [
-    "INTRINSICS_MAP_CHANNELS", "K_from_fov", "check_K", "crop_K", "crop_resize", "crop_resize_K",
-    "depth_to_points", "intrinsics_map", "make_K", "pixel_grid", "project", "resize_K", "sample_on_mask",
+    "DEPTH_LOOKUPS", "INTRINSICS_MAP_CHANNELS", "K_from_fov", "check_K", "crop_K", "crop_resize", "crop_resize_K",
+    "depth_to_points", "edge_aware_bilinear", "intrinsics_map", "make_K", "pixel_grid", "project", "resize_K", "sample_on_mask",
     "square_box_around_mask",
     "unproject",
     "GeometryError",

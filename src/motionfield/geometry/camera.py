@@ -295,3 +295,33 @@ def intrinsics_map(K, H: int, W: int, variant: str = "full", f_ref: float = 500.
     if not channels:
         return np.zeros((0, H, W), dtype=np.float32)
     return np.stack(channels).astype(np.float32)
+
+
+DEPTH_LOOKUPS = ("nearest", "bilinear")  # how a depth image is read at a sub-pixel point
+
+
+def edge_aware_bilinear(points: np.ndarray, depth: np.ndarray, z_nearest: np.ndarray, edge_tol_m: float
+                        ) -> np.ndarray:
+    """Depth at sub-pixel ``points`` (``N,2``, u, v): bilinear over the four neighbours that have a depth within
+    ``edge_tol_m`` of ``z_nearest`` (the nearest pixel's, ``N``), weights renormalised; ``z_nearest`` where it is
+    0 (a hole stays a hole) or no neighbour qualifies. The nearest pixel always qualifies when it is one of the
+    four, so a depth edge or a hole next to the point never mixes in."""
+    h, w = depth.shape
+    p = np.asarray(points, np.float64).reshape(-1, 2)
+    p = np.where(np.isfinite(p), p, 0.0)
+    u = np.clip(p[:, 0], 0.0, w - 1.0)
+    v = np.clip(p[:, 1], 0.0, h - 1.0)
+    u0 = np.clip(np.floor(u).astype(np.int64), 0, max(w - 2, 0))
+    v0 = np.clip(np.floor(v).astype(np.int64), 0, max(h - 2, 0))
+    fu, fv = u - u0, v - v0
+    zn = np.asarray(z_nearest, np.float64)
+    acc = np.zeros(len(p))
+    wsum = np.zeros(len(p))
+    d = np.asarray(depth, np.float64)
+    for du, dv, wt in ((0, 0, (1 - fu) * (1 - fv)), (1, 0, fu * (1 - fv)), (0, 1, (1 - fu) * fv), (1, 1, fu * fv)):
+        z = d[np.minimum(v0 + dv, h - 1), np.minimum(u0 + du, w - 1)]
+        ok = (z > 0) & (np.abs(z - zn) <= edge_tol_m)
+        acc += wt * ok * z
+        wsum += wt * ok
+    use = (zn > 0) & (wsum > 1e-9)
+    return np.where(use, acc / np.maximum(wsum, 1e-12), zn).astype(np.float32)

@@ -6,8 +6,9 @@ Per frame pair t -> t2 and object mask of frame t:
    estimator's resolution with K updated (``geometry.crop_resize_K``; the intrinsics map carries the crop);
 2. the tracker's tracks, filtered as General Flow does (zero depth at either end, ``|dz| > max_abs_dz``), are
    moved into the crop's pixels and rasterised into the model input: pixel flow (du, dv) in CROP pixels,
-   ``dz = raw depth of t2 at the track end - raw depth of t at the start`` (full-resolution lookups), and a
-   track-validity channel; several tracks falling on one crop pixel are averaged;
+   ``dz = raw depth of t2 at the track end - raw depth of t at the start`` (full-resolution lookups, edge-aware
+   bilinear by default: ``depth_lookup``), and a track-validity channel; several tracks falling on one crop pixel
+   are averaged;
 3. ``MotionFieldEstimator.predict`` on the crop;
 4. the crop's outputs are sampled back at every full-resolution mask pixel (bilinear over the crop's mask
    pixels only, nearest crop mask pixel where none of the four neighbours is on the mask).
@@ -24,7 +25,7 @@ import numpy as np
 
 from motionfield.config import check
 from motionfield.geometry import crop_resize, crop_resize_K, sample_on_mask, square_box_around_mask
-from motionfield.label.labelers import LABELERS, Labeler, MotionFieldLabel, _check_pair
+from motionfield.label.labelers import LABELERS, Labeler, MotionFieldLabel, _check_pair, check_depth_lookup
 from motionfield.label.lifting import track_depths
 from motionfield.label.trackers import Tracks
 from motionfield.video.types import Video
@@ -42,6 +43,10 @@ class EstimatorLabelerConfig:
             each side (simgen's ``camera.crop_margin``: train on the crops you label with).
         min_crop_px: smallest crop side in full-resolution pixels.
         max_abs_dz: tracks whose raw depth changes by more than this are not fed to the model (metres).
+        depth_lookup: how dz reads the raw depth at a track's sub-pixel end: ``bilinear`` (edge-aware, the
+            default: the nearest pixel's half-pixel error is a structured error the model does not undo; waving
+            set, tiny: translation MSE 0.604 -> 0.561 mm^2 with the same checkpoint) or ``nearest`` (as direct).
+        depth_edge_tol_m: the bilinear lookup mixes only neighbours within this of the nearest pixel's depth.
         dense: ask the stage for dense tracks (every eroded-mask pixel) rather than the sparse set.
         device: torch device of the model (``auto`` = cuda when available).
         batch_size: crops per forward pass in :meth:`EstimatorLabeler.label_many`.
@@ -52,6 +57,8 @@ class EstimatorLabelerConfig:
     crop_margin: float = 0.15
     min_crop_px: int = 16
     max_abs_dz: float = 0.1
+    depth_lookup: str = "bilinear"
+    depth_edge_tol_m: float = 0.01
     dense: bool = True
     device: str = "auto"
     batch_size: int = 32
@@ -63,7 +70,7 @@ class EstimatorLabelerConfig:
               "must be 0 (from the checkpoint) or >= 8")
         check(0.0 <= self.crop_margin < 1.0, f"{p}.crop_margin", self.crop_margin, "must be in [0, 1)")
         check(self.min_crop_px >= 4, f"{p}.min_crop_px", self.min_crop_px, "must be >= 4")
-        check(self.max_abs_dz > 0, f"{p}.max_abs_dz", self.max_abs_dz, "must be > 0 (metres)")
+        check_depth_lookup(self, p)
         check(self.device == "auto" or self.device == "cpu" or self.device.startswith("cuda"),
               f"{p}.device", self.device, "must be auto, cpu or cuda[:N]")
         check(self.batch_size >= 1, f"{p}.batch_size", self.batch_size, "must be >= 1")
@@ -208,7 +215,8 @@ class EstimatorLabeler(Labeler):
         c = self.cfg
         crop = Crop.around(mask, video.K, self.size, c.crop_margin, c.min_crop_px)
         d0, d1 = video.depth[t], video.depth[t2]
-        td = track_depths(tracks.points0, tracks.points1, tracks.valid, d0, d1, c.max_abs_dz)
+        td = track_depths(tracks.points0, tracks.points1, tracks.valid, d0, d1, c.max_abs_dz, c.depth_lookup,
+                          c.depth_edge_tol_m)
         keep = td.keep & mask[td.v0, td.u0]
         mask_c = crop.image(mask)
         uv0 = np.stack([td.u0, td.v0], 1)[keep].astype(np.float64)

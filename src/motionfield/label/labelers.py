@@ -22,7 +22,7 @@ import numpy as np
 
 from motionfield.config import check
 from motionfield.geometry import depth_to_points, invert, transform_points
-from motionfield.label.lifting import lift_tracks
+from motionfield.label.lifting import LOOKUPS, lift_tracks
 from motionfield.label.registry import Registry
 from motionfield.label.trackers import Tracks
 from motionfield.video.types import Video
@@ -68,13 +68,25 @@ class DirectConfig:
     Attributes:
         max_abs_dz: drop tracks whose raw depth changes by more than this (metres; the authors' parser: 0.1).
         dense: ask the stage for dense tracks (every eroded-mask pixel) rather than the sparse set.
+        depth_lookup: ``nearest`` (the authors' parser) or ``bilinear`` (edge-aware, ``label.lifting``): how the
+            raw depth is read at a track's sub-pixel end.
+        depth_edge_tol_m: the bilinear lookup mixes only neighbours within this of the nearest pixel's depth.
     """
 
     max_abs_dz: float = 0.1
     dense: bool = True
+    depth_lookup: str = "nearest"
+    depth_edge_tol_m: float = 0.01
 
     def __post_init__(self) -> None:
-        check(self.max_abs_dz > 0, "labeler.direct.max_abs_dz", self.max_abs_dz, "must be > 0 (metres)")
+        check_depth_lookup(self, "labeler.direct")
+
+
+def check_depth_lookup(cfg, p: str) -> None:
+    """Validate the ``max_abs_dz`` / ``depth_lookup`` / ``depth_edge_tol_m`` fields a lifting labeler shares."""
+    check(cfg.max_abs_dz > 0, f"{p}.max_abs_dz", cfg.max_abs_dz, "must be > 0 (metres)")
+    check(cfg.depth_lookup in LOOKUPS, f"{p}.depth_lookup", cfg.depth_lookup, f"must be one of {list(LOOKUPS)}")
+    check(cfg.depth_edge_tol_m > 0, f"{p}.depth_edge_tol_m", cfg.depth_edge_tol_m, "must be > 0 (metres)")
 
 
 @dataclass
@@ -124,7 +136,8 @@ class DirectLabeler(Labeler):
             raise ValueError(f"video {video.name!r}: the direct labeler needs tracks")
         d0, d1 = video.depth[t], video.depth[t2]
         td, P0, P1 = lift_tracks(tracks.points0, tracks.points1, tracks.valid, d0, d1, video.K,
-                                 self.cfg.max_abs_dz)
+                                 self.cfg.max_abs_dz, lookup=self.cfg.depth_lookup,
+                                 edge_tol_m=self.cfg.depth_edge_tol_m)
         keep = td.keep & mask[td.v0, td.u0]
         h, w = video.hw
         out = np.zeros((4, h, w), np.float32)

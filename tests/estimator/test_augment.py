@@ -265,3 +265,31 @@ def test_track_end_depth_leaves_tracks_without_a_clean_frame1_depth():
     s.flow[0] += 0.5
     s.follow_track_ends([0.02, 0.02], np.random.default_rng(0))
     assert s.depth1[12, 12] == pytest.approx(0.8)
+
+
+def test_clean_samples_keep_only_the_clean_transforms(sample):
+    import dataclasses
+
+    from motionfield.config import ConfigError
+
+    clean = _aug().state(sample).observation()
+    none = A.Augmenter(dataclasses.replace(AugmentConfig(), clean_prob=1.0, clean_keep=[]))
+    for seed in range(3):                                   # every sample clean, nothing kept: the exact input
+        o = none(sample, np.random.default_rng(seed)).observation()
+        for k in clean:
+            np.testing.assert_array_equal(o[k], clean[k])
+    q = A.Augmenter(dataclasses.replace(AugmentConfig(), clean_prob=1.0, clean_keep=["quantize"]))
+    o = q(sample, np.random.default_rng(0)).observation()
+    d = o["depth"][o["depth"] > 0]
+    np.testing.assert_allclose(d * 1000.0, np.round(d * 1000.0), atol=1e-3)   # 1 mm steps, nothing else
+    np.testing.assert_array_equal(o["flow"][:2], clean["flow"][:2])
+    # off (the default): the noise stream is the one before clean samples existed (no extra draw)
+    a = _aug()(sample, np.random.default_rng(7)).observation()
+    b = A.Augmenter(dataclasses.replace(AugmentConfig(), clean_keep=["depth_white"]))(
+        sample, np.random.default_rng(7)).observation()
+    for k in a:
+        np.testing.assert_array_equal(a[k], b[k])
+    with pytest.raises(ConfigError, match="clean_keep"):
+        AugmentConfig(clean_keep=["no_such_transform"])
+    with pytest.raises(ConfigError, match="clean_prob"):
+        AugmentConfig(clean_prob=1.5)

@@ -576,8 +576,11 @@ class Augmenter:
     def __call__(self, sample: dict, rng: np.random.Generator) -> AugState:
         """Noisy state of a clean sample (see ``AugState.observation`` for the model inputs)."""
         s = self.state(sample)
+        clean = self.cfg.clean_prob > 0 and rng.random() < self.cfg.clean_prob   # no draw when off
         for i in rng.permutation(len(self.transforms)):
             t = self.transforms[i]
+            if clean and t.name not in self.cfg.clean_keep:
+                continue
             if rng.random() < t.prob:
                 t(s, rng)
         return self._end_depths(s, rng)

@@ -245,9 +245,14 @@ class AugmentConfig:
         max_abs_dz: tracks with |dz| above this (metres) are dropped from the input, as the labeler's General Flow
             filter drops them (``labeler.*.max_abs_dz``); 0 = keep all.
         track_end_depth: the frame-1 depth lookup at each reported (noisy) track end, after the transforms.
+        clean_prob: the fraction of samples that get only the ``clean_keep`` transforms (each still at its own
+            prob): inputs as a good sensor and tracker give them, on which the motion residual should be ~0.
+        clean_keep: the transforms a clean sample keeps (names of the blocks above).
     """
 
     native_focal_px: float = 560.0
+    clean_prob: float = 0.0
+    clean_keep: list[str] = field(default_factory=lambda: ["quantize"])
     min_mask_pixels: int = 16
     max_abs_dz: float = 0.1
     depth_white: WhiteNoiseConfig = field(default_factory=WhiteNoiseConfig)
@@ -276,6 +281,9 @@ class AugmentConfig:
         check(self.native_focal_px > 0, f"{p}.native_focal_px", self.native_focal_px, "must be > 0")
         check(self.min_mask_pixels >= 1, f"{p}.min_mask_pixels", self.min_mask_pixels, "must be >= 1")
         check(self.max_abs_dz >= 0, f"{p}.max_abs_dz", self.max_abs_dz, "must be >= 0 (0 = off)")
+        check(0.0 <= self.clean_prob <= 1.0, f"{p}.clean_prob", self.clean_prob, "must be in [0, 1]")
+        check(all(n in TRANSFORM_FIELDS for n in self.clean_keep), f"{p}.clean_keep", self.clean_keep,
+              f"must name transforms among {list(TRANSFORM_FIELDS)}")
         for name in TRANSFORM_FIELDS:
             _check_transform(f"{p}.{name}", getattr(self, name))
         _check_transform(f"{p}.track_end_depth", self.track_end_depth)

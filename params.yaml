@@ -102,6 +102,9 @@ sim:
   round_slices: 12
   distractors: 0
   appearance_seed: 0
+  layout_yaw_deg:
+  - -30.0
+  - 30.0
   camera:
     width: 160
     height: 120

@@ -24,6 +24,7 @@ simgen:                   # paper sec. 3.2: 8M samples at 256x256 (~3 TB compres
 sim:                      # D435 at 640x480, 30 Hz (paper sec. 5); demos 3-5 s at the demonstrator's own speed
   fps: 30.0
   msaa_samples: 4
+  layout_yaw_deg: [-180.0, 180.0]   # any orientation (tiny: +-30 deg)
   round_slices: 28
   camera:
     width: 640

@@ -6,6 +6,8 @@ msaa_samples: 0
 round_slices: 12
 distractors: 0
 appearance_seed: 0
+layout_yaw_deg: [-30.0, 30.0]     # absolute yaws of the task layouts (starts, pads, headings): what 12 demos cover;
+                                  # the yaw changes a task asks for keep their ranges; paper preset: [-180, 180]
 camera:
   width: 160
   height: 120

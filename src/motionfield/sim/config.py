@@ -227,6 +227,10 @@ class SimConfig:
             render faster on the CPU (12: ~2x faster than MuJoCo's 28), more look smoother at high resolution.
         distractors: number of static distractor objects placed on the table per episode (0 = none).
         appearance_seed: seed of textures and colours (a new value = a new look of table, objects, skin).
+        layout_yaw_deg: [low, high] of every absolute yaw a task layout draws (world frame, about +z: the held
+            object's start, the rotate pad, the push and cable headings, the wrench approach, the insert slot);
+            the yaw *changes* a task asks for keep their own ranges. [-180, 180] = any orientation (the paper
+            preset); the tiny default +-30 deg is what its 12 demos per task cover (README, Policy).
     """
 
     fps: float = 15.0
@@ -235,6 +239,7 @@ class SimConfig:
     round_slices: int = 12
     distractors: int = 0
     appearance_seed: int = 0
+    layout_yaw_deg: list[float] = field(default_factory=lambda: [-30.0, 30.0])
     camera: CameraConfig = field(default_factory=CameraConfig)
     sensor: SensorConfig = field(default_factory=SensorConfig)
     hand: HandConfig = field(default_factory=HandConfig)
@@ -250,6 +255,8 @@ class SimConfig:
         check(6 <= self.round_slices <= 64, "sim.round_slices", self.round_slices, "must be in [6, 64]")
         check(0 <= self.distractors <= 16, "sim.distractors", self.distractors, "must be in [0, 16]")
         check(self.appearance_seed >= 0, "sim.appearance_seed", self.appearance_seed, "must be >= 0")
+        check(len(self.layout_yaw_deg) == 2 and -180.0 <= self.layout_yaw_deg[0] <= self.layout_yaw_deg[1] <= 180.0,
+              "sim.layout_yaw_deg", self.layout_yaw_deg, "must be [low, high] within [-180, 180]")
 
 
 @dataclass

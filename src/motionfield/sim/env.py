@@ -38,7 +38,7 @@ def make_task(name: str, cfg: SimConfig) -> "TaskEnv":
     if name not in TASKS:
         raise KeyError(f"unknown task {name!r}; registered: {sorted(TASKS)}")
     task = TASKS[name](getattr(cfg.tasks, name), centre=cfg.camera.look_at[:2],
-                       camera_xy=camera_pose(cfg.camera)[:2, 3])
+                       camera_xy=camera_pose(cfg.camera)[:2, 3], yaw_deg=cfg.layout_yaw_deg)
     return TaskEnv(task, cfg)
 
 

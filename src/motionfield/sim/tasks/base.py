@@ -59,12 +59,18 @@ class Task:
     #: Always "object" (the held object) and "target" (everything the policy must see besides it).
     relevant: ClassVar[dict[str, str | tuple[str, ...]]]
 
-    def __init__(self, cfg: Any, centre=(0.5, 0.0), camera_xy=(0.76, 0.0)):
-        """cfg: the task's config; centre, camera_xy: (2,) xy of the work area and of the camera (base frame, m)."""
+    def __init__(self, cfg: Any, centre=(0.5, 0.0), camera_xy=(0.76, 0.0), yaw_deg=(-180.0, 180.0)):
+        """cfg: the task's config; centre, camera_xy: (2,) xy of the work area and of the camera (base frame, m);
+        yaw_deg: [low, high] of the absolute yaws the layouts draw (``sim.layout_yaw_deg``)."""
         self.cfg = cfg
         self.centre = np.asarray(centre, np.float64)[:2]
         self.camera_xy = np.asarray(camera_xy, np.float64)[:2]
+        self.yaw_range = tuple(float(np.radians(a)) for a in yaw_deg)
         self.layout: Layout | None = None
+
+    def draw_yaw(self, rng: np.random.Generator) -> float:
+        """One absolute layout yaw (rad), uniform in ``yaw_deg`` (the full circle: ``uniform(-pi, pi)``)."""
+        return float(rng.uniform(*self.yaw_range))
 
     # ---- scene
     def build(self, spec: mujoco.MjSpec, obj: mujoco.MjsBody, rng: np.random.Generator) -> None:

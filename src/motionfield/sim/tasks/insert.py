@@ -97,7 +97,7 @@ class Insert(Task):
     def sample_layout(self, rng: np.random.Generator) -> Layout:
         c = self.cfg
         peg, slot = sample_positions(rng, self.centre, c.area_half_m, 2, c.min_distance_m)
-        slot_yaw = rng.uniform(-np.pi, np.pi)
+        slot_yaw = self.draw_yaw(rng)
         change = np.radians(rng.uniform(c.min_yaw_change_deg, 45.0)) * rng.choice([-1.0, 1.0])
         return Layout(object_start=planar_pose(peg[0], peg[1], c.peg_m[1] / 2 + 1e-4, slot_yaw + change),
                       bodies={"slot": planar_pose(slot[0], slot[1], 0.0, slot_yaw)},

@@ -95,7 +95,7 @@ class Push(Task):
         c = self.cfg
         for _ in range(1000):
             box = self.centre + rng.uniform(-c.area_half_m, c.area_half_m, 2)
-            ang = rng.uniform(-np.pi, np.pi)
+            ang = self.draw_yaw(rng)
             d = np.array([np.cos(ang), np.sin(ang)])
             goal = box + d * rng.uniform(*c.push_distance_m)
             tool = sample_positions(rng, self.centre, 0.13, 1, 0.0)[0]
@@ -104,7 +104,7 @@ class Push(Task):
             if np.all(np.abs(goal - self.centre) <= c.area_half_m + 0.06) and far > 0.08:
                 break
         _, _, h = c.paddle_m
-        return Layout(object_start=planar_pose(tool[0], tool[1], h / 2 + 1e-4, rng.uniform(-np.pi, np.pi)),
+        return Layout(object_start=planar_pose(tool[0], tool[1], h / 2 + 1e-4, self.draw_yaw(rng)),
                       bodies={"box": planar_pose(box[0], box[1], c.box_size_m / 2 + 1e-4,
                                                  rng.uniform(-0.3, 0.3) + ang),
                               "goal": planar_pose(goal[0], goal[1], 0.0, 0.0)},

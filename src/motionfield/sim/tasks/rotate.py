@@ -81,7 +81,7 @@ class Rotate(Task):
     def sample_layout(self, rng: np.random.Generator) -> Layout:
         c = self.cfg
         start, goal = sample_positions(rng, self.centre, c.area_half_m, 2, c.min_distance_m)
-        yaw0 = rng.uniform(-np.pi, np.pi)
+        yaw0 = self.draw_yaw(rng)
         change = np.radians(rng.uniform(c.min_yaw_change_deg, 90.0)) * rng.choice([-1.0, 1.0])
         yaw_goal = yaw0 + change
         h = c.block_size_m[2]

@@ -120,7 +120,7 @@ class Track(Task):
     def sample_layout(self, rng: np.random.Generator) -> Layout:
         c = self.cfg
         length = rng.uniform(*c.line_length_m)
-        heading = rng.uniform(-np.pi, np.pi)
+        heading = self.draw_yaw(rng)
         curv = rng.uniform(*c.line_curvature)
         mid = self.centre + rng.uniform(-c.area_half_m, c.area_half_m, 2)
         pts = cable_points([0.0, 0.0], heading, curv, length)
@@ -131,7 +131,7 @@ class Track(Task):
             p0 = self.centre + rng.uniform(-0.13, 0.13, 2)
             if nearest_on_polyline(p0, pts)[0] > 0.07:
                 break
-        yaw0 = rng.uniform(-np.pi, np.pi)
+        yaw0 = self.draw_yaw(rng)
         tangent = pts[1, :2] - pts[0, :2]
         return Layout(object_start=planar_pose(p0[0], p0[1], 1.25 * c.pen_radius_m + 1e-4, yaw0),
                       info={"points": pts, "heading": float(np.arctan2(tangent[1], tangent[0])),

@@ -22,6 +22,7 @@ def test_every_task_has_a_config_and_demo_count():
     ("demos.task=fly", "demos.task='fly'"),
     ("waving.shapes=[box,teapot]", "waving.shapes='teapot'"),
     ("+sim.tasks.rotate.colour=red", "colour"),
+    ("sim.layout_yaw_deg=[30.0,-30.0]", "sim.layout_yaw_deg"),
 ])
 def test_bad_values_fail_with_one_line(override, needle):
     with pytest.raises(ConfigError) as e:

@@ -144,3 +144,19 @@ def test_distractors_and_appearance(smoke_sim):
     np.testing.assert_allclose(obs.poses["object"], obs2.poses["object"], atol=1e-9)
     env.close()
     other.close()
+
+
+@pytest.mark.parametrize("name", sorted(TASKS))
+def test_layout_yaws_stay_in_sim_layout_yaw_deg(name, smoke_sim):
+    import dataclasses
+
+    env = make_task(name, dataclasses.replace(smoke_sim, layout_yaw_deg=[10.0, 20.0]))
+    task, drawn = env.task, []
+    draw = task.draw_yaw
+    task.draw_yaw = lambda rng: drawn.append(draw(rng)) or drawn[-1]
+    for seed in range(20):
+        task.sample_layout(np.random.default_rng(seed))
+    assert len(drawn) >= 20                                   # every layout draws its absolute yaws here
+    assert np.all((np.degrees(drawn) >= 10.0) & (np.degrees(drawn) <= 20.0))
+    full = TASKS[name](getattr(smoke_sim.tasks, name), yaw_deg=(-180.0, 180.0))
+    assert full.draw_yaw(np.random.default_rng(3)) == np.random.default_rng(3).uniform(-np.pi, np.pi)

@@ -115,7 +115,9 @@ class Wrench(Task):
     def sample_layout(self, rng: np.random.Generator) -> Layout:
         c = self.cfg
         nut = self.centre + rng.uniform(-c.area_half_m, c.area_half_m, 2)
-        ang = self.draw_yaw(rng)
+        # the wrench starts 12 cm from the nut on the side away from the camera (yaw 0 = the camera's side would
+        # put it below the view's near edge): the approach direction is the drawn layout yaw + 180 deg
+        ang = self.draw_yaw(rng) + np.pi
         p0 = nut + 0.12 * np.array([np.cos(ang), np.sin(ang)])
         T0 = planar_pose(p0[0], p0[1], rng.uniform(*c.start_height_m), ang + rng.uniform(-0.8, 0.8))
         theta0 = rng.uniform(-np.pi / 3, np.pi / 3)

@@ -779,6 +779,9 @@ policy:
     edge_prob: 0.3
     brightness: 0.2
     hue_deg: 8.0
+    mirror_prob: 0.0
+    mirror_skip_tasks:
+    - wrench
   norm:
     min_depth_scale_m: 0.005
     min_motion_scale_m: 0.0005
@@ -812,6 +815,7 @@ policy:
     figures: 4
     resume: true
     amp: true
+    turn_oversample: 1
 evaluate:
   task: rotate
   method: ours

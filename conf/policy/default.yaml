@@ -51,6 +51,8 @@ augment:                        # random object masking + brightness / hue; no r
   edge_prob: 0.3
   brightness: 0.2
   hue_deg: 8.0
+  mirror_prob: 0.0              # mirror about the camera's vertical plane (flip + x negated; roll-free camera)
+  mirror_skip_tasks: [wrench]   # tasks with a handedness (a right-hand thread) are never mirrored
 norm:
   min_depth_scale_m: 0.005
   min_motion_scale_m: 0.0005
@@ -82,3 +84,4 @@ train:
   figures: 4
   resume: true
   amp: true
+  turn_oversample: 1            # frames whose label turns > 3 deg about the vertical, this many times per epoch

@@ -166,3 +166,106 @@ def test_frameset_uses_the_horizon(videos):
     m = fs1.valid[0] & fs3.valid[0]
     r = np.linalg.norm(fs3.field[0, 1:, m], axis=1).mean() / np.linalg.norm(fs1.field[0, 1:, m], axis=1).mean()
     assert 2.0 < r < 3.0  # three decelerating steps of the fake's approach
+
+
+def test_mirror_is_the_scene_reflected_in_the_cameras_vertical_plane(videos):
+    from motionfield.geometry import make_T, so3_exp
+    from motionfield.geometry.batched import rotation_log, unproject_pixels, weighted_kabsch
+    from motionfield.policy.data import intrinsics_channels, make_batch, mirror_frames
+
+    # A label that turns the object about the camera's y axis (the vertical of a camera without roll) and moves it
+    # sideways: in the mirrored frames every point unprojects at (-x, y, z), the turn goes the other way and the
+    # sideways motion is negated; mirroring twice gives the frames back; unselected frames are untouched.
+    fs = build_frameset(videos, CFG)
+    idx = np.arange(4)
+    R = so3_exp(np.array([0.0, 0.3, 0.0]))
+    field = fs.field[idx].copy()
+    for j in idx:
+        z = fs.depth[j]
+        P = unproject_pixels(torch_t(z[None]), torch_t(fs.K[j][None]))[0].numpy().reshape(3, -1)
+        c = P.mean(1, keepdims=True)
+        M = (R @ (P - c) + c - P + np.array([[0.02], [0.0], [0.0]])).reshape(3, *z.shape)
+        field[j, 0], field[j, 1:] = z, M
+    valid = np.ones_like(fs.valid[idx])
+    sel = np.array([True, True, True, False])
+    args = (fs.rgb[idx], fs.depth[idx], fs.mask_object[idx], fs.mask_target[idx], field, valid, fs.K[idx],
+            np.tile([0.0, -0.6, -0.8], (4, 1)))
+    out = mirror_frames(sel, *args)
+    back = mirror_frames(sel, *out)
+    for a, b in zip(args, back):
+        np.testing.assert_allclose(a, b, atol=1e-12)
+    for a, b in zip(args, out):
+        np.testing.assert_array_equal(a[~sel], b[~sel])
+    rgb, depth, mo, mt, fld, val, K, up = out
+    assert (mo[0] == fs.mask_object[0][:, ::-1]).all() and np.allclose(up[0], [0.0, -0.6, -0.8])
+    P0 = unproject_pixels(torch_t(fs.depth[:1]), torch_t(fs.K[:1]))[0].numpy()
+    P1 = unproject_pixels(torch_t(depth[:1]), torch_t(K[:1]))[0].numpy()[:, :, ::-1]
+    np.testing.assert_allclose(P1, P0 * np.array([-1.0, 1.0, 1.0])[:, None, None], atol=1e-9)
+
+    def twist(d, f, k):
+        P = unproject_pixels(torch_t(d), torch_t(k)).reshape(len(d), 3, -1).transpose(1, 2)
+        Rf, t = weighted_kabsch(P, P + torch_t(f[:, 1:]).reshape(len(d), 3, -1).transpose(1, 2),
+                                torch_t(np.ones(P.shape[:2])))
+        return rotation_log(Rf).numpy(), (P.mean(1) @ (Rf - torch_t(np.eye(3))).transpose(1, 2)
+                                          ).numpy() + t.numpy()
+
+    w0, v0 = twist(field[:1, 0], field[:1], fs.K[:1])
+    w1, v1 = twist(fld[:1, 0], fld[:1], K[:1])
+    np.testing.assert_allclose(w0[0], [0.0, 0.3, 0.0], atol=1e-6)
+    np.testing.assert_allclose(w1[0], [0.0, -0.3, 0.0], atol=1e-6)
+    np.testing.assert_allclose(v1[0], v0[0] * [-1.0, 1.0, 1.0], atol=1e-6)
+    imap = intrinsics_channels(K, fs.hw, "full", 36.0)
+    assert make_batch(rgb, depth, mo, mt, imap, K, up, fld, val).rgb.shape == (4, 3, 24, 32)
+
+
+def test_mirror_prob_draws_nothing_when_off_and_mirrors_when_on(videos):
+    fs = build_frameset(videos, CFG)
+    b = FrameBatcher(fs, "full", 36.0)
+    base = b.train_batch(3, 4, 0, 1, 0, AugmentConfig())
+    off = b.train_batch(3, 4, 0, 1, 0, AugmentConfig(mirror_prob=0.0))
+    on = b.train_batch(3, 4, 0, 1, 0, AugmentConfig(mask=False, brightness=0.0, hue_deg=0.0, mirror_prob=1.0))
+    for k in ("rgb", "mask_object", "field", "K"):
+        assert (getattr(base, k) == getattr(off, k)).all()
+    plain = b.train_batch(3, 4, 0, 1, 0, AugmentConfig(mask=False, brightness=0.0, hue_deg=0.0))
+    assert (on.mask_object == plain.mask_object.flip(-1)).all()
+    assert (on.field[:, 1] == -plain.field[:, 1].flip(-1)).all()
+    assert (on.K[:, 0, 2] == CFG.width - 1 - plain.K[:, 0, 2]).all()
+    with pytest.raises(ValueError, match="mirror_prob"):
+        AugmentConfig(mirror_prob=1.5)
+
+
+def torch_t(a):
+    import torch
+
+    return torch.as_tensor(np.asarray(a, np.float64))
+
+
+def test_tasks_with_a_handedness_are_never_mirrored():
+    on = replace(CFG, augment=AugmentConfig(mirror_prob=0.5))
+    assert replace(on, task="rotate").train_augment().mirror_prob == 0.5
+    assert replace(on, task="wrench").train_augment().mirror_prob == 0.0
+    assert replace(on, task="wrench").augment.mirror_prob == 0.5
+
+
+def test_turn_oversample_repeats_the_frames_that_turn(videos):
+    from motionfield.policy.train import label_yaw_deg, turn_repeats
+
+    fs = build_frameset(videos, CFG)
+    yaw = label_yaw_deg(fs)
+    first = np.nonzero(fs.frame == 0)[0]                  # 5 composed spans of 0.05 rad about the optical axis
+    np.testing.assert_allclose(yaw[first], np.degrees(0.05 * CFG.horizon), atol=0.5)   # composed, cropped
+    still = fs.frame % 2 == 1                             # these frames now translate only
+    fs.field[still, 1:] = 0.0
+    fs.field[still, 1] = 0.01 * fs.valid[still]
+    assert np.abs(label_yaw_deg(fs)[still]).max() < 1e-6
+    assert turn_repeats(fs, 1) is None
+    reps = turn_repeats(fs, 3)
+    np.testing.assert_array_equal(reps, np.where(still, 1, 3))
+    b = FrameBatcher(fs, "full", 36.0, reps)
+    n = int(reps.sum())
+    epoch = b.epoch[positions_to_indices(np.arange(n), n, seed=0)]
+    np.testing.assert_array_equal(np.bincount(epoch, minlength=len(fs)), reps)
+    x = b.train_batch(2, 4, 0, 1, 0, AugmentConfig(mask=False, brightness=0.0, hue_deg=0.0))
+    np.testing.assert_array_equal(x.field.numpy(), fs.field[epoch[8:12]])
+    with pytest.raises(ValueError, match="turn_oversample"):
+        replace(CFG.train, turn_oversample=0)

@@ -11,7 +11,7 @@ variant's definition changes.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 from motionfield.config import ConfigError, check, register_group
@@ -93,6 +93,13 @@ class AugmentConfig:
         edge_prob: probability of a 1-pixel erosion or dilation of the object mask (silhouette jitter).
         brightness: RGB gain uniform in [1 - brightness, 1 + brightness].
         hue_deg: hue shift uniform in [-hue_deg, hue_deg] degrees.
+        mirror_prob: probability that a sample is mirrored about the camera's vertical plane (x = 0): every image
+            flipped left-right, the principal point and the label's and up vector's x negated. Exact for a camera
+            without roll (the world's up has no x component), and a valid demo of the mirrored scene for every task
+            whose goal has no handedness: it doubles the layouts and pairs every turn with its opposite, so the
+            yaw must come from the object and target's relative pose. 0 = off (no extra draw).
+        mirror_skip_tasks: tasks never mirrored: those whose motion has a handedness (the wrench tightens a
+            right-hand thread, so its mirror is a demo of loosening).
     """
 
     mask: bool = True
@@ -104,10 +111,12 @@ class AugmentConfig:
     edge_prob: float = 0.3
     brightness: float = 0.2
     hue_deg: float = 8.0
+    mirror_prob: float = 0.0
+    mirror_skip_tasks: list[str] = field(default_factory=lambda: ["wrench"])
 
     def __post_init__(self) -> None:
         p = "policy.augment"
-        for k in ("mask_prob", "target_mask_prob", "edge_prob"):
+        for k in ("mask_prob", "target_mask_prob", "edge_prob", "mirror_prob"):
             _prob(f"{p}.{k}", getattr(self, k))
         check(len(self.occluders) == 2 and 1 <= self.occluders[0] <= self.occluders[1], f"{p}.occluders",
               self.occluders, "must be [low, high] with 1 <= low <= high")
@@ -230,6 +239,9 @@ class TrainConfig:
         figures: validation frames drawn in the prediction figure (0 = none).
         resume: continue an interrupted run with the same config and data from its resume checkpoint.
         amp: bfloat16 autocast on CUDA (ignored on CPU).
+        turn_oversample: every training frame whose label turns about the world's vertical by more than
+            ``policy.train.YAWING_DEG`` (3 deg) appears this many times per epoch (1 = off: each frame once). The
+            turning segments of a demo are short; this is how often the policy sees them.
     """
 
     val_fraction: float = 0.2
@@ -242,13 +254,14 @@ class TrainConfig:
     figures: int = 4
     resume: bool = True
     amp: bool = True
+    turn_oversample: int = 1
 
     def __post_init__(self) -> None:
         p = "policy.train"
         check(0.0 <= self.val_fraction < 1.0, f"{p}.val_fraction", self.val_fraction, "must be in [0, 1)")
         for k in ("val_max_frames", "val_every_steps", "checkpoint_every_steps", "figures"):
             check(getattr(self, k) >= 0, f"{p}.{k}", getattr(self, k), "must be >= 0")
-        for k in ("val_batch_size", "min_valid_pixels", "log_every_steps"):
+        for k in ("val_batch_size", "min_valid_pixels", "log_every_steps", "turn_oversample"):
             check(getattr(self, k) >= 1, f"{p}.{k}", getattr(self, k), "must be >= 1")
 
 
@@ -362,6 +375,12 @@ class PolicyConfig:
 
     def labels_path(self) -> str:
         return str(Path(self.labels_dir) / self.task / self.labeler)
+
+    def train_augment(self) -> AugmentConfig:
+        """The augmentation training uses: ``augment`` without mirroring for ``augment.mirror_skip_tasks``."""
+        if self.task in self.augment.mirror_skip_tasks:
+            return replace(self.augment, mirror_prob=0.0)
+        return self.augment
 
     def effective(self) -> "PolicyConfig":
         """This config with the variant's overrides applied (``variant`` kept as the name); validated."""

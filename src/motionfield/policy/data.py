@@ -379,6 +379,31 @@ def augment_frame(rgb: np.ndarray, mask_object: np.ndarray, mask_target: np.ndar
     return jitter_color(rgb, rng, cfg), mo, mt
 
 
+def mirror_frames(sel: np.ndarray, rgb: np.ndarray, depth: np.ndarray, mask_object: np.ndarray,
+                  mask_target: np.ndarray, field: np.ndarray, valid: np.ndarray, K: np.ndarray, up: np.ndarray
+                  ) -> tuple[np.ndarray, ...]:
+    """Copies of B frames with the frames ``sel`` (B bool) mirrored about the camera's vertical plane x = 0.
+
+    Images (rgb B,h,w,3; depth, masks, valid B,h,w; field B,4,h,w) are flipped left-right, so pixel u shows what
+    pixel w - 1 - u did: the principal point moves to ``cx' = w - 1 - cx`` (K B,3,3), and the x of every camera
+    vector is negated (the field's dX; the world's up ``up`` B,3). A point (x, y, z) of the scene is at (-x, y, z)
+    in the mirrored one and every pixel unprojects there; rotations keep their axis' x sign flipped and turn the
+    other way about the vertical.
+    """
+    sel = np.asarray(sel, bool)
+    w = depth.shape[-1]
+    out = [a.copy() for a in (rgb, depth, mask_object, mask_target, field, valid, K, up)]
+    rgb, depth, mo, mt, fld, val, K, up = out
+    rgb[sel] = rgb[sel][:, :, ::-1]
+    for a in (depth, mo, mt, val):
+        a[sel] = a[sel][..., ::-1]
+    fld[sel] = fld[sel][..., ::-1]
+    fld[sel, 1] *= -1.0
+    K[sel, 0, 2] = (w - 1) - K[sel, 0, 2]
+    up[sel, 0] *= -1.0
+    return tuple(out)
+
+
 # ------------------------------------------------------------------------------------------------ batches
 def step_positions(step: int, batch_size: int, rank: int, world: int) -> np.ndarray:
     """Positions (in the endless sequence of shuffled epochs) of the samples rank ``rank`` trains on at
@@ -452,26 +477,33 @@ def make_batch(rgb: np.ndarray, depth: np.ndarray, mask_object: np.ndarray, mask
 class FrameBatcher:
     """Batches of a :class:`FrameSet` (intrinsics maps computed per batch from each frame's K)."""
 
-    def __init__(self, fs: FrameSet, variant: str, f_ref: float):
+    def __init__(self, fs: FrameSet, variant: str, f_ref: float, repeats: np.ndarray | None = None):
         self.fs, self.variant, self.f_ref = fs, variant, float(f_ref)
+        #: the frames of one training epoch: frame i ``repeats[i]`` times (default once each)
+        self.epoch = np.arange(len(fs)) if repeats is None else np.repeat(np.arange(len(fs)), repeats)
 
     def batch(self, indices: np.ndarray, augment: AugmentConfig | None = None,
               rngs: Sequence[np.random.Generator] | None = None) -> Batch:
         """Frames ``indices``; augmented with ``augment`` (one rng per frame) when given."""
         fs, idx = self.fs, np.asarray(indices, np.int64)
         rgb, mo, mt = fs.rgb[idx], fs.mask_object[idx], fs.mask_target[idx]
+        depth, K, up, fld, valid = fs.depth[idx], fs.K[idx], fs.up[idx], fs.field[idx], fs.valid[idx]
         if augment is not None:
             if rngs is None or len(rngs) != len(idx):
                 raise ValueError("augmented batches need one rng per frame")
             rgb, mo, mt = rgb.copy(), mo.copy(), mt.copy()
+            flip = np.zeros(len(idx), bool)
             for j, rng in enumerate(rngs):
                 rgb[j], mo[j], mt[j] = augment_frame(rgb[j], mo[j], mt[j], rng, augment)
-        imap = intrinsics_channels(fs.K[idx], fs.hw, self.variant, self.f_ref)
-        return make_batch(rgb, fs.depth[idx], mo, mt, imap, fs.K[idx], fs.up[idx], fs.field[idx], fs.valid[idx])
+                flip[j] = augment.mirror_prob > 0 and rng.random() < augment.mirror_prob   # no draw when off
+            if flip.any():
+                rgb, depth, mo, mt, fld, valid, K, up = mirror_frames(flip, rgb, depth, mo, mt, fld, valid, K, up)
+        imap = intrinsics_channels(K, fs.hw, self.variant, self.f_ref)
+        return make_batch(rgb, depth, mo, mt, imap, K, up, fld, valid)
 
     def train_batch(self, step: int, batch_size: int, rank: int, world: int, seed: int,
                     augment: AugmentConfig) -> Batch:
         """The augmented batch of training step ``step`` on rank ``rank`` (stateless: resumable)."""
         pos = step_positions(step, batch_size, rank, world)
-        idx = positions_to_indices(pos, len(self.fs), seed)
+        idx = self.epoch[positions_to_indices(pos, len(self.epoch), seed)]
         return self.batch(idx, augment, [augment_rng(seed, p) for p in pos])

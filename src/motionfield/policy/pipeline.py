@@ -26,7 +26,7 @@ from motionfield.policy.data import (FrameBatcher, FrameSet, Normalizer, PolicyD
 from motionfield.policy.figures import prediction_grid
 from motionfield.policy.model import PolicyModel
 from motionfield.policy.policy import CHECKPOINT_NAME, checkpoint_dict
-from motionfield.policy.train import TrainHooks, TrainOutcome, train_policy
+from motionfield.policy.train import TrainHooks, TrainOutcome, train_policy, turn_repeats
 from motionfield.stage import StageContext
 from motionfield.tracking import flatten
 from motionfield.train_utils import ResumeStore, barrier, config_key, init_distributed, save_checkpoint
@@ -77,7 +77,8 @@ def run(cfg: Any, ctx: StageContext, hooks: TrainHooks | None = None) -> dict[st
     train_fs, val_fs, manifest = load_framesets(pcfg, root, seed)
     norm = Normalizer.fit(train_fs, pcfg.norm)
     model = PolicyModel(pcfg, norm).to(dist.device)
-    train_b = FrameBatcher(train_fs, pcfg.intrinsics_map, norm.f_ref)
+    train_b = FrameBatcher(train_fs, pcfg.intrinsics_map, norm.f_ref,
+                           turn_repeats(train_fs, pcfg.train.turn_oversample))
     val_b = FrameBatcher(val_fs, pcfg.intrinsics_map, norm.f_ref) if len(val_fs) else None
     val_idx = evenly_spaced(len(val_fs), pcfg.train.val_max_frames)
     key = config_key(_content_config(pcfg), seed, _fingerprint(root, manifest), dist.world_size)

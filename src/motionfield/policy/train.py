@@ -16,7 +16,7 @@ import numpy as np
 import torch
 
 from motionfield.policy.config import OptimConfig, PolicyConfig
-from motionfield.policy.data import FrameBatcher
+from motionfield.policy.data import FrameBatcher, FrameSet
 from motionfield.policy.model import PolicyModel
 from motionfield.train_utils import EMA, DistInfo, ResumeStore, all_reduce_mean, warmup_cosine, wrap_ddp
 
@@ -131,6 +131,25 @@ def rotation_errors(pred: torch.Tensor, label: torch.Tensor, mask: torch.Tensor,
                                       (rotation_log(R_l) * up).sum(1), (rotation_log(R_p) * up).sum(1)]))
 
 
+def label_yaw_deg(fs: FrameSet, batch_size: int = 256) -> np.ndarray:
+    """N: each frame's labeled rotation about the world's vertical (deg, signed; the Kabsch fit of
+    :func:`rotation_errors` to its labeled pixels; 0 for frames with fewer than 3)."""
+    out = []
+    for s in range(0, len(fs), batch_size):
+        sl = slice(s, s + batch_size)
+        field, m = torch.from_numpy(fs.field[sl]), torch.from_numpy(fs.valid[sl])
+        yaw = rotation_errors(field, field, m, torch.from_numpy(fs.K[sl]), torch.from_numpy(fs.up[sl]))[2]
+        out.append(torch.where(m.sum(dim=(1, 2)) >= 3, yaw, torch.zeros_like(yaw)).numpy())
+    return np.concatenate(out) if out else np.zeros(0)
+
+
+def turn_repeats(fs: FrameSet, oversample: int) -> np.ndarray | None:
+    """How often each frame appears in a training epoch (``policy.train.turn_oversample``); None = once each."""
+    if oversample <= 1:
+        return None
+    return np.where(np.abs(label_yaw_deg(fs)) > YAWING_DEG, int(oversample), 1)
+
+
 def yaw_metrics(label_yaw: torch.Tensor, pred_yaw: torch.Tensor) -> dict[str, float]:
     """On the frames whose label turns about the vertical by more than ``YAWING_DEG``: how many, the least-squares
     gain of the predicted on the labeled yaw (1 = right amount, 0 = none, < 0 = the wrong way) and the mean absolute
@@ -158,7 +177,7 @@ def train_policy(model: PolicyModel, train: FrameBatcher, val: FrameBatcher | No
     """
     hooks = hooks or TrainHooks()
     o, t = cfg.optim, cfg.train
-    total = total_steps(o, len(train.fs), dist.world_size)
+    total = total_steps(o, len(train.epoch), dist.world_size)
     opt = torch.optim.AdamW(model.parameters(), lr=o.lr, betas=tuple(o.betas), weight_decay=o.weight_decay)
     sched = torch.optim.lr_scheduler.LambdaLR(
         opt, lambda s: warmup_cosine(s, total, o.warmup_steps, o.min_lr_ratio, o.schedule))
@@ -177,8 +196,9 @@ def train_policy(model: PolicyModel, train: FrameBatcher, val: FrameBatcher | No
     model.train()
     val_metrics: dict[str, float] = {}
     t0 = time.perf_counter()
+    augment = cfg.train_augment()
     for step in hooks.progress(range(start, total), total - start):
-        batch = train.train_batch(step, o.batch_size, dist.rank, dist.world_size, seed, cfg.augment)
+        batch = train.train_batch(step, o.batch_size, dist.rank, dist.world_size, seed, augment)
         with _autocast(cfg, dist.device):
             terms = net(batch.to(dist.device), step_generator(seed, step, dist.rank))
         if not torch.isfinite(terms["total"]):

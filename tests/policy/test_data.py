@@ -5,9 +5,9 @@ from dataclasses import replace
 
 from motionfield.geometry import project, unproject
 from motionfield.policy.config import VIEW_NAMES, AugmentConfig, NormConfig, PolicyConfig
-from motionfield.policy.data import (VIEWS, FrameBatcher, Normalizer, augment_frame, build_frameset,
-                                     crop_observation, jitter_color, occlude_mask, positions_to_indices,
-                                     split_by_episode, step_positions, view_box)
+from motionfield.policy.data import (VIEWS, FrameBatcher, Normalizer, augment_frame, augment_rng, build_frameset,
+                                     crop_observation, intrinsics_channels, jitter_color, occlude_mask,
+                                     positions_to_indices, split_by_episode, step_positions, view_box)
 from tests.policy import fake
 
 CFG = PolicyConfig(height=24, width=32, model=replace(PolicyConfig().model, channel_mults=[1, 2, 4]))
@@ -189,7 +189,7 @@ def test_mirror_is_the_scene_reflected_in_the_cameras_vertical_plane(videos):
     valid = np.ones_like(fs.valid[idx])
     sel = np.array([True, True, True, False])
     args = (fs.rgb[idx], fs.depth[idx], fs.mask_object[idx], fs.mask_target[idx], field, valid, fs.K[idx],
-            np.tile([0.0, -0.6, -0.8], (4, 1)))
+            np.tile([0.28, -0.6, -0.75], (4, 1)))
     out = mirror_frames(sel, *args)
     back = mirror_frames(sel, *out)
     for a, b in zip(args, back):
@@ -197,7 +197,7 @@ def test_mirror_is_the_scene_reflected_in_the_cameras_vertical_plane(videos):
     for a, b in zip(args, out):
         np.testing.assert_array_equal(a[~sel], b[~sel])
     rgb, depth, mo, mt, fld, val, K, up = out
-    assert (mo[0] == fs.mask_object[0][:, ::-1]).all() and np.allclose(up[0], [0.0, -0.6, -0.8])
+    assert (mo[0] == fs.mask_object[0][:, ::-1]).all() and np.allclose(up[0], [-0.28, -0.6, -0.75])
     P0 = unproject_pixels(torch_t(fs.depth[:1]), torch_t(fs.K[:1]))[0].numpy()
     P1 = unproject_pixels(torch_t(depth[:1]), torch_t(K[:1]))[0].numpy()[:, :, ::-1]
     np.testing.assert_allclose(P1, P0 * np.array([-1.0, 1.0, 1.0])[:, None, None], atol=1e-9)
@@ -214,6 +214,13 @@ def test_mirror_is_the_scene_reflected_in_the_cameras_vertical_plane(videos):
     np.testing.assert_allclose(w0[0], [0.0, 0.3, 0.0], atol=1e-6)
     np.testing.assert_allclose(w1[0], [0.0, -0.3, 0.0], atol=1e-6)
     np.testing.assert_allclose(v1[0], v0[0] * [-1.0, 1.0, 1.0], atol=1e-6)
+    from motionfield.policy.train import rotation_errors   # the turn about the (mirrored) vertical flips too
+
+    f0, f1 = torch_t(field[:1]), torch_t(fld[:1])
+    y0 = rotation_errors(f0, f0, torch_t(valid[:1]).bool(), torch_t(fs.K[:1]), torch_t(args[7][:1]))[2]
+    y1 = rotation_errors(f1, f1, torch_t(val[:1]).bool(), torch_t(K[:1]), torch_t(up[:1]))[2]
+    assert abs(float(y0[0])) > 5.0
+    np.testing.assert_allclose(y1.numpy(), -y0.numpy(), atol=1e-6)
     imap = intrinsics_channels(K, fs.hw, "full", 36.0)
     assert make_batch(rgb, depth, mo, mt, imap, K, up, fld, val).rgb.shape == (4, 3, 24, 32)
 
@@ -221,15 +228,27 @@ def test_mirror_is_the_scene_reflected_in_the_cameras_vertical_plane(videos):
 def test_mirror_prob_draws_nothing_when_off_and_mirrors_when_on(videos):
     fs = build_frameset(videos, CFG)
     b = FrameBatcher(fs, "full", 36.0)
-    base = b.train_batch(3, 4, 0, 1, 0, AugmentConfig())
-    off = b.train_batch(3, 4, 0, 1, 0, AugmentConfig(mirror_prob=0.0))
+    # Off: each frame is exactly augment_frame on its own generator (the mirror's draw comes last on that
+    # generator, so the batches of the default are those of the code before the option).
+    cfg = AugmentConfig(mask_prob=1.0, mirror_prob=0.0)
+    off = b.train_batch(3, 4, 0, 1, 0, cfg)
+    pos = step_positions(3, 4, 0, 1)
+    idx = positions_to_indices(pos, len(fs), 0)
+    for j, (p, i) in enumerate(zip(pos, idx)):
+        rng = augment_rng(0, p)
+        rgb, mo, mt = augment_frame(fs.rgb[i], fs.mask_object[i], fs.mask_target[i], rng, cfg)
+        assert (off.mask_object[j].numpy() == mo).all()
+        np.testing.assert_allclose(off.rgb[j].numpy(), rgb.transpose(2, 0, 1) / 255.0, atol=1e-6)
     on = b.train_batch(3, 4, 0, 1, 0, AugmentConfig(mask=False, brightness=0.0, hue_deg=0.0, mirror_prob=1.0))
-    for k in ("rgb", "mask_object", "field", "K"):
-        assert (getattr(base, k) == getattr(off, k)).all()
     plain = b.train_batch(3, 4, 0, 1, 0, AugmentConfig(mask=False, brightness=0.0, hue_deg=0.0))
-    assert (on.mask_object == plain.mask_object.flip(-1)).all()
+    for k in ("mask_object", "mask_target", "depth", "loss_mask", "rgb"):
+        assert (getattr(on, k) == getattr(plain, k).flip(-1)).all(), k
     assert (on.field[:, 1] == -plain.field[:, 1].flip(-1)).all()
+    assert (on.field[:, [0, 2, 3]] == plain.field[:, [0, 2, 3]].flip(-1)).all()
     assert (on.K[:, 0, 2] == CFG.width - 1 - plain.K[:, 0, 2]).all()
+    assert (on.up[:, 0] == -plain.up[:, 0]).all() and (on.up[:, 1:] == plain.up[:, 1:]).all()
+    assert not (on.imap == plain.imap).all()                       # the map follows the mirrored K
+    np.testing.assert_allclose(on.imap.numpy(), intrinsics_channels(on.K.numpy(), fs.hw, "full", 36.0))
     with pytest.raises(ValueError, match="mirror_prob"):
         AugmentConfig(mirror_prob=1.5)
 

@@ -241,7 +241,8 @@ class TrainConfig:
         amp: bfloat16 autocast on CUDA (ignored on CPU).
         turn_oversample: every training frame whose label turns about the world's vertical by more than
             ``policy.train.YAWING_DEG`` (3 deg) appears this many times per epoch (1 = off: each frame once). The
-            turning segments of a demo are short; this is how often the policy sees them.
+            turning segments of a demo are short; this is how often the policy sees them. ``optim.epochs`` counts
+            these longer epochs (so with ``steps: 0`` oversampling also trains longer).
     """
 
     val_fraction: float = 0.2

@@ -387,8 +387,8 @@ def mirror_frames(sel: np.ndarray, rgb: np.ndarray, depth: np.ndarray, mask_obje
     Images (rgb B,h,w,3; depth, masks, valid B,h,w; field B,4,h,w) are flipped left-right, so pixel u shows what
     pixel w - 1 - u did: the principal point moves to ``cx' = w - 1 - cx`` (K B,3,3), and the x of every camera
     vector is negated (the field's dX; the world's up ``up`` B,3). A point (x, y, z) of the scene is at (-x, y, z)
-    in the mirrored one and every pixel unprojects there; rotations keep their axis' x sign flipped and turn the
-    other way about the vertical.
+    in the mirrored one and every pixel unprojects there; a rotation vector (wx, wy, wz) of the label becomes
+    (wx, -wy, -wz), so every turn about the (mirrored) vertical goes the other way.
     """
     sel = np.asarray(sel, bool)
     w = depth.shape[-1]

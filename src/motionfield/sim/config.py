@@ -229,8 +229,9 @@ class SimConfig:
         appearance_seed: seed of textures and colours (a new value = a new look of table, objects, skin).
         layout_yaw_deg: [low, high] of every absolute yaw a task layout draws (world frame, about +z: the held
             object's start, the rotate pad, the push and cable headings, the wrench approach (from the nut's far
-            side), the insert slot); the yaw *changes* a task asks for keep their own ranges. [-180, 180] = any orientation (the paper
-            preset); the tiny default +-30 deg is what its 12 demos per task cover (README, Policy).
+            side), the insert slot); the yaw *changes* a task asks for keep their own ranges. [-180, 180] = any
+            orientation (the paper preset); the tiny default +-30 deg is what its 12 demos per task cover (README,
+            Policy).
     """
 
     fps: float = 15.0

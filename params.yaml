@@ -747,6 +747,7 @@ policy:
     vertical_unit_deg: 0.0
     twist_weight: 1.0
     residual: false
+    tilt: true
   model:
     base_channels: 8
     channel_mults:

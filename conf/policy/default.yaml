@@ -28,6 +28,7 @@ rigid:
   vertical_unit_deg: 0.0        # ... about the world's vertical (yaw, from the videos' T_bc); 0 = rotation_unit_deg
   twist_weight: 1.0             # + this x masked Huber of the twist against the twist fitted to the label
   residual: false               # add the per-pixel motion head (non-rigid parts)
+  tilt: true                    # false: translation + yaw only (4 DoF); needs T_bc
 model:                          # estimator.unet.UNet (appendix A: 48 base channels, 5 levels, dual head)
   base_channels: 8
   channel_mults: [1, 2, 4, 8, 8]

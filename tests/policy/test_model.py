@@ -141,14 +141,14 @@ TWIST = torch.tensor([[0.4, -0.3, 0.8, 1.5, -0.7, 2.0], [-1.0, 0.2, 0.1, -0.4, 0
 TILTED_UP = torch.tensor([[0.0, -0.8, 0.6], [0.6, 0.0, -0.8]], dtype=torch.float64)   # world up, camera frame
 
 
-def _rigid_label(setup, vertical_unit_deg=0.0, up=None):
+def _rigid_label(setup, vertical_unit_deg=0.0, up=None, tilt=True):
     """A rigid-output model and a label x0 of two frames made by the known twists ``TWIST`` at the label's depth:
     (model's output, enc, batch, label depth x0, label x0)."""
     from dataclasses import replace
 
     pcfg, fs, norm, b = setup
     m = _model(pcfg, norm, head="gaussian", output="rigid",
-               rigid=replace(pcfg.rigid, vertical_unit_deg=vertical_unit_deg))
+               rigid=replace(pcfg.rigid, vertical_unit_deg=vertical_unit_deg, tilt=tilt))
     batch = b.batch(np.arange(2))
     if up is not None:
         batch.up = up
@@ -192,6 +192,34 @@ def test_label_twist_in_vertical_units_recovers_the_twist(setup, up):
     upv = enc.up[i]
     want = (np.deg2rad(0.5) * (w - (w @ upv) * upv) + np.deg2rad(10.0) * (w @ upv) * upv).norm()
     assert np.degrees(rotation_angle(R)) == pytest.approx(np.degrees(want.item()), abs=1e-3)
+
+
+def test_an_upright_policy_turns_about_the_vertical_only(setup):
+    """``policy.rigid.tilt: false``: the predicted rotation is the votes' turn about up (their tilt dropped), the
+    field is that motion, and the twist loss ignores the label's tilt."""
+    from motionfield.geometry import kabsch
+    from motionfield.geometry.batched import rotation_log
+
+    out, enc, batch, depth, x0 = _rigid_label(setup, vertical_unit_deg=10.0, up=TILTED_UP, tilt=False)
+    up = TILTED_UP.float()
+    kept = out.upright(TWIST, enc)
+    assert torch.equal(kept[:, :3], TWIST[:, :3])
+    assert torch.allclose(kept[:, 3:], (TWIST[:, 3:] * up).sum(1, keepdim=True) * up, atol=1e-6)
+    raw = {"depth": depth, "twist": TWIST[:, :, None, None].expand(-1, -1, *depth.shape[2:])}
+    motion = out(raw, enc)[:, 1:]
+    for i in range(2):
+        mk = enc.mask[i, 0].bool().numpy()
+        P = out._points(depth, enc)[i].numpy()[:, mk].T
+        R = kabsch(P, P + motion[i].double().numpy()[:, mk].T * out.norm.motion_scale_m)[:3, :3]
+        w = rotation_log(torch.from_numpy(R)[None])[0]
+        assert torch.linalg.cross(w, TILTED_UP[i]).norm() < 1e-6 * max(1.0, w.norm().item())   # about up only
+        assert w @ TILTED_UP[i] == pytest.approx(np.deg2rad(10.0) * float(TWIST[i, 3:].double() @ TILTED_UP[i]),
+                                                 rel=1e-4)
+    terms = {"total": torch.tensor(0.0)}
+    upright_votes = {**raw, "twist": kept[:, :, None, None].expand(-1, -1, *depth.shape[2:])}
+    assert out.loss_terms(terms, upright_votes, enc, x0, batch.mask_object)["twist"] < 1e-6   # tilt not counted
+    with_tilt = _rigid_label(setup, vertical_unit_deg=10.0, up=TILTED_UP)[0]
+    assert with_tilt.loss_terms(terms, upright_votes, enc, x0, batch.mask_object)["twist"] > 0.1
 
 
 def test_label_twist_recovers_the_twist_of_a_rigid_label(setup):

@@ -91,6 +91,25 @@ def test_predict_rejects_bad_observations(trained):
         policy.predict(Observation(obs.rgb, obs.depth, obs.mask_object, obs.mask_target, obs.K, T_bc=np.eye(3)))
 
 
+def test_policy_fit_reproduces_the_stages_validation(trained, tmp_path):
+    """``diagnostics policy`` reruns the stage's validation on the checkpoint's own split (all 8 val frames here),
+    and refuses labels the policy was not trained on."""
+    from motionfield.policy.diagnostics import main, policy_fit
+
+    root, metrics = trained
+    ckpt = root / "models" / "policy" / TASK / LABELER / "gaussian-full"
+    labels = root / "data" / "labels" / TASK / LABELER
+    fit = policy_fit(ckpt, labels, max_train_frames=10)
+    val = {k: v for k, v in metrics["gaussian"].items() if k.startswith("val/") and k != "val/videos"}
+    assert {k: fit[k] for k in val} == pytest.approx(val, rel=1e-4)
+    assert fit["train/frames"] == 10 and fit["val/yawing_frames"] > 0 and "train/yaw_gain" in fit
+    other = fake.write_dataset(tmp_path, TASK, LABELER, videos=6, frames=8)
+    with pytest.raises(ValueError, match="not the labels"):
+        policy_fit(ckpt, other)
+    assert main(["policy", str(ckpt), str(labels), "--train-frames", "4", "--json", str(tmp_path / "f.json")]) == 0
+    assert json.loads((tmp_path / "f.json").read_text())["train/frames"] == 4
+
+
 def test_bad_checkpoint_and_missing_labels_name_the_file(tmp_path):
     bad = tmp_path / "policy.pt"
     bad.write_bytes(b"not a checkpoint")

@@ -209,12 +209,18 @@ class RigidConfig:
         twist_weight: weight of the masked-Huber loss on the twist (normalised units) against the label's twist,
             added to the field loss (0 = field loss only).
         residual: add the per-pixel motion head to the rigid field (non-rigid parts; false = exactly rigid).
+        tilt: predict the rotation about the horizontal axes too (true: SE(3)); false = translation and yaw only
+            (4 DoF, x y z and the turn about the world's vertical, as every tabletop task here moves its object):
+            the twist's tilt is zero in the prediction and left out of the twist loss, so the labels' tilt noise
+            (1-3 deg per prediction from the estimator / direct labels, against 0.2 for the simulator's) neither
+            trains the network nor tilts the object. Needs the camera pose ``T_bc`` (which way is up).
     """
 
     rotation_unit_deg: float = 0.5
     vertical_unit_deg: float = 0.0
     twist_weight: float = 1.0
     residual: bool = False
+    tilt: bool = True
 
     def __post_init__(self) -> None:
         check(self.rotation_unit_deg > 0, "policy.rigid.rotation_unit_deg", self.rotation_unit_deg, "must be > 0")

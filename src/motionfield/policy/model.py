@@ -219,9 +219,18 @@ class RigidOutput(FieldOutput):
             z = torch.where(enc.mask > 0, zr + (depth_x0.float() + enc.base) * self.norm.depth_scale_m, zr)[:, 0]
             return unproject_pixels(z, enc.K)
 
+    def upright(self, twist: torch.Tensor, enc: Encoded) -> torch.Tensor:
+        """``twist`` (B,6) with its rotation kept about the world's vertical only when ``policy.rigid.tilt`` is
+        false (the unit matrix is diagonal in the vertical / horizontal split, so projecting units is exact)."""
+        if self.cfg.rigid.tilt:
+            return twist
+        up = enc.up.to(twist.dtype)
+        w = twist[:, 3:]
+        return torch.cat([twist[:, :3], (w * up).sum(1, keepdim=True) * up], dim=1)
+
     def __call__(self, raw, enc):
         depth = raw["depth"].float()
-        twist = _masked_mean(raw["twist"].float(), enc.mask)
+        twist = self.upright(_masked_mean(raw["twist"].float(), enc.mask), enc)
         motion = rigid_field(twist, self._points(depth, enc), enc.mask, self.norm.motion_scale_m,
                              self.to_radians(enc))
         if self.cfg.rigid.residual:
@@ -247,8 +256,9 @@ class RigidOutput(FieldOutput):
     def loss_terms(self, terms, raw, enc, x0, loss_mask):
         if self.cfg.rigid.twist_weight == 0:
             return terms
-        pred = _masked_mean(raw["twist"].float(), enc.mask)
+        pred = self.upright(_masked_mean(raw["twist"].float(), enc.mask), enc)
         target, ok = self.label_twist(x0, enc, loss_mask, raw["depth"])
+        target = self.upright(target, enc)
         h = F.huber_loss(pred, target, reduction="none", delta=self.cfg.loss.huber_delta).sum(1)
         twist = (h * ok).sum() / ok.sum().clamp_min(1)
         return {**terms, "twist": twist, "total": terms["total"] + self.cfg.rigid.twist_weight * twist}

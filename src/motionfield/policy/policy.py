@@ -42,7 +42,8 @@ class Observation:
     rgb: H,W,3 uint8. depth: H,W float32 metres (0 = no measurement). mask_object: H,W bool, the manipulated
     object. mask_target: H,W bool, the task's target (all False when the task has none). K: 3,3 intrinsics.
     T_bc: 4,4 camera pose in the robot base (world, z up) frame; None = unknown. Only a rigid policy with
-    ``policy.rigid.vertical_unit_deg`` uses it (to know which way is up), and needs it.
+    ``policy.rigid.vertical_unit_deg`` or ``policy.rigid.tilt: false`` uses it (to know which way is up), and needs
+    it.
     """
 
     rgb: np.ndarray
@@ -146,9 +147,10 @@ class Policy:
     def predict(self, obs: Observation, seed: int = 0) -> PolicyOutput:
         """Motion field of one observation at its own resolution (see :class:`PolicyOutput`)."""
         obs.validate()
-        if obs.T_bc is None and self.cfg.output == "rigid" and self.cfg.rigid.vertical_unit_deg > 0:
+        r = self.cfg.rigid
+        if obs.T_bc is None and self.cfg.output == "rigid" and (r.vertical_unit_deg > 0 or not r.tilt):
             raise PolicyInputError("this policy turns about the world's vertical (policy.rigid.vertical_unit_deg="
-                                   f"{self.cfg.rigid.vertical_unit_deg}): the observation needs the camera pose T_bc")
+                                   f"{r.vertical_unit_deg}, tilt={r.tilt}): the observation needs the camera pose T_bc")
         mask = np.asarray(obs.mask_object, bool)
         box = view_box(self.cfg, mask, obs.mask_target)
         small = crop_observation(obs.rgb, obs.depth, mask, obs.mask_target, obs.K, box, self.hw)

@@ -17,13 +17,12 @@ import torch
 
 from motionfield.policy.config import OptimConfig, PolicyConfig
 from motionfield.policy.data import FrameBatcher, FrameSet
+from motionfield.policy.diagnostics import YAWING_DEG, frame_twists
 from motionfield.policy.model import PolicyModel
 from motionfield.train_utils import EMA, DistInfo, ResumeStore, all_reduce_mean, warmup_cosine, wrap_ddp
 
 #: Validation frames whose labeled mean motion exceeds this (mm) count for ``val/direction_cos``.
 MOVING_MM = 1.0
-#: Validation frames whose label turns more than this (deg) about the vertical count for ``val/yaw_gain``.
-YAWING_DEG = 3.0
 
 
 @dataclass
@@ -132,15 +131,9 @@ def rotation_errors(pred: torch.Tensor, label: torch.Tensor, mask: torch.Tensor,
 
 
 def label_yaw_deg(fs: FrameSet, batch_size: int = 256) -> np.ndarray:
-    """N: each frame's labeled rotation about the world's vertical (deg, signed; the Kabsch fit of
-    :func:`rotation_errors` to its labeled pixels; 0 for frames with fewer than 3)."""
-    out = []
-    for s in range(0, len(fs), batch_size):
-        sl = slice(s, s + batch_size)
-        field, m = torch.from_numpy(fs.field[sl]), torch.from_numpy(fs.valid[sl])
-        yaw = rotation_errors(field, field, m, torch.from_numpy(fs.K[sl]), torch.from_numpy(fs.up[sl]))[2]
-        out.append(torch.where(m.sum(dim=(1, 2)) >= 3, yaw, torch.zeros_like(yaw)).numpy())
-    return np.concatenate(out) if out else np.zeros(0)
+    """N: each frame's labeled rotation about the world's vertical (deg, signed; the Kabsch fit of its labeled
+    pixels, :func:`motionfield.policy.diagnostics.frame_twists`; 0 for frames with fewer than 3)."""
+    return frame_twists(fs, batch_size)["yaw_deg"]
 
 
 def turn_repeats(fs: FrameSet, oversample: int) -> np.ndarray | None:

@@ -17,8 +17,6 @@ Both print ``name: value unit`` lines and, with ``--json``, write the figures to
 from __future__ import annotations
 
 import argparse
-import hashlib
-import json
 import sys
 from pathlib import Path
 from typing import Any, Sequence
@@ -127,14 +125,14 @@ def policy_fit(checkpoint: str | Path, labels_dir: str | Path, max_train_frames:
     """
     from motionfield.label.dataset import open_labels
     from motionfield.policy.data import FrameBatcher, evenly_spaced
-    from motionfield.policy.pipeline import load_framesets
+    from motionfield.policy.pipeline import load_framesets, manifest_digest
     from motionfield.policy.policy import Policy
     from motionfield.policy.train import validate
 
     policy = Policy.load(checkpoint)
     meta, root = policy.meta, Path(labels_dir)
     manifest, _ = open_labels(root)
-    digest = hashlib.sha256(json.dumps(manifest, sort_keys=True).encode()).hexdigest()[:16]
+    digest = manifest_digest(manifest)
     if meta.get("labels_manifest") not in (None, digest):
         raise ValueError(f"{root}: not the labels policy {checkpoint} was trained on (manifest {digest}, "
                          f"the checkpoint's {meta.get('labels_manifest')})")
@@ -157,7 +155,7 @@ _UNITS = {"_deg": "deg", "_mm": "mm", "frames": "frames", "pixels": "px"}
 
 
 def _unit(key: str) -> str:
-    return next((u for suffix, u in _UNITS.items() if key.endswith(suffix) or suffix in key), "")
+    return next((u for part, u in _UNITS.items() if part in key), "")
 
 
 def print_figures(figures: dict[str, float], file=None) -> None:

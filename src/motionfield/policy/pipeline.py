@@ -49,6 +49,11 @@ def load_framesets(pcfg: PolicyConfig, root: Path, seed: int) -> tuple[FrameSet,
     return train, val, manifest
 
 
+def manifest_digest(manifest: dict[str, Any]) -> str:
+    """Short hash of a labels manifest (videos, stride, labeler): the checkpoint's ``meta.labels_manifest``."""
+    return hashlib.sha256(json.dumps(manifest, sort_keys=True).encode()).hexdigest()[:16]
+
+
 def _fingerprint(root: Path, manifest: dict[str, Any]) -> str:
     """Hash of the labeled data (manifest + every video file's size and mtime) for the resume key."""
     h = hashlib.sha256(json.dumps(manifest, sort_keys=True).encode())
@@ -108,7 +113,7 @@ def _write_outputs(ctx: StageContext, cfg: Any, pcfg: PolicyConfig, out: TrainOu
     stride = int(manifest.get("stride", 1))
     meta = {"task": pcfg.task, "labeler": pcfg.labeler, "head": pcfg.head, "variant": pcfg.variant,
             "train_videos": list(train_fs.names), "val_videos": list(val_fs.names), "steps": out.steps,
-            "labels_manifest": hashlib.sha256(json.dumps(manifest, sort_keys=True).encode()).hexdigest()[:16],
+            "labels_manifest": manifest_digest(manifest),
             "parameters": num_parameters(model), "label_stride": stride, "horizon_frames": stride * pcfg.horizon,
             "seed": seed}
     ckpt = checkpoint_dict(model, model.state_dict(), to_dict(cfg), meta)

@@ -19,9 +19,12 @@ import numpy as np
 def atomic_path(path: str | os.PathLike, *, is_dir: bool = False) -> Iterator[Path]:
     """Yield a temporary path next to ``path``; on success rename it to ``path`` (replacing it).
 
-    On any exception the temporary is removed and ``path`` is left as it was.
+    On any exception the temporary is removed and ``path`` is left as it was. A file (``is_dir`` false) never
+    replaces a folder: IsADirectoryError.
     """
     path = Path(path)
+    if not is_dir and path.is_dir():
+        raise IsADirectoryError(f"{path}: is a folder; refusing to replace it with a file")
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent))
     target = tmp if is_dir else tmp / path.name

@@ -44,6 +44,8 @@ def test_params_yaml_is_a_valid_config():
     ("run.seed=-1", "run.seed=-1"),
     ("run.seed=abc", "run.seed"),
     ("run.device=tpu", "run.device='tpu'"),
+    ("run.no_such_key=1", "no_such_key"),          # Hydra's own composition errors
+    ("run.seed", "run.seed"),                      # an override without a value
 ])
 def test_bad_values_fail_with_one_line_naming_the_key(override, needle):
     with pytest.raises(C.ConfigError) as e:

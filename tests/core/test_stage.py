@@ -83,6 +83,10 @@ def test_atomic_path_leaves_nothing_on_failure(tmp_path):
     with mio.atomic_path(target, is_dir=True) as tmp:  # replaces a previous output whole
         (tmp / "b.txt").write_text("new")
     assert sorted(p.name for p in target.iterdir()) == ["b.txt"]
+    with pytest.raises(IsADirectoryError, match="is a folder"):   # a file never replaces a folder
+        with mio.atomic_path(target) as tmp:
+            tmp.write_text("file")
+    assert sorted(p.name for p in target.iterdir()) == ["b.txt"]
 
 
 def test_save_npz_is_byte_deterministic(tmp_path):

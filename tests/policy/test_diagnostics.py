@@ -41,9 +41,24 @@ def test_frame_twists_read_the_videos_rigid_motion(frames):
     mean_motion = (frames.field[:, 1:] * m).sum(axis=(2, 3)) / m.sum(axis=(2, 3))
     np.testing.assert_allclose(tw["translation_mm"], mean_motion * 1000.0, atol=1e-3)
     np.testing.assert_array_equal(tw["pixels"], frames.valid.sum(axis=(1, 2)))
-    empty = dataclasses.replace(frames, valid=np.zeros_like(frames.valid))
-    tw0 = frame_twists(empty)
-    assert not tw0["yaw_deg"].any() and not tw0["translation_mm"].any()
+    few = frames.valid.copy()                                     # frame 0: two labeled pixels; frame 1: none
+    few[0] = False
+    few[0].flat[np.flatnonzero(frames.valid[0])[:2]] = True
+    few[1] = False
+    tw2 = frame_twists(dataclasses.replace(frames, valid=few))
+    assert not tw2["yaw_deg"][:2].any() and not tw2["tilt_deg"][:2].any() and not tw2["translation_mm"][:2].any()
+    np.testing.assert_allclose(tw2["yaw_deg"][2:], tw["yaw_deg"][2:])
+
+
+def test_frame_twists_split_yaw_and_tilt_about_the_videos_up(frames):
+    """The square turns about the optical axis; with the world's up tilted away from it, part of that turn is yaw
+    (its component along up) and the rest tilt."""
+    up = np.array([0.0, -0.6, 0.8])
+    tw = frame_twists(dataclasses.replace(frames, up=np.tile(up, (len(frames), 1))))
+    rotvec = np.degrees(0.05) * np.array([0.0, 0.0, 1.0])
+    np.testing.assert_allclose(tw["yaw_deg"], rotvec @ up, rtol=0.02)
+    np.testing.assert_allclose(tw["tilt_deg"], np.tile(rotvec - (rotvec @ up) * up, (len(frames), 1)), atol=0.06)
+    assert np.abs(tw["tilt_deg"] @ up).max() < 1e-9                # the tilt has no part about up
 
 
 def test_compare_labels_finds_the_gain_and_sign(frames2):
@@ -74,5 +89,11 @@ def test_labels_command(tmp_path, capsys):
     figures = json.loads(out.read_text())
     assert figures["yaw_gain"] == pytest.approx(1.0) and figures["frames_common"] == 12 == figures["frames_other"]
     assert "\nyaw_gain: 1\n" in capsys.readouterr().out
-    assert main(["labels", str(ref), str(tmp_path / "missing")]) == 1
-    assert "missing" in capsys.readouterr().err
+    capsys.readouterr()
+    for bad, says in ((["labels", str(ref), str(tmp_path / "missing")], "missing"),
+                      (["labels", str(ref), str(other), "policy.no_such_key=1"], "no_such_key"),
+                      (["labels", str(ref), str(other), "--json", str(tmp_path / "a")], "is a folder")):
+        assert main(bad) == 1
+        err = capsys.readouterr().err
+        assert says in err and "Traceback" not in err and len(err.strip().splitlines()) == 1
+    assert (ref / "manifest.json").exists() or any(ref.iterdir())  # the folder named by --json is untouched

@@ -218,6 +218,7 @@ def test_an_upright_policy_turns_about_the_vertical_only(setup):
     terms = {"total": torch.tensor(0.0)}
     upright_votes = {**raw, "twist": kept[:, :, None, None].expand(-1, -1, *depth.shape[2:])}
     assert out.loss_terms(terms, upright_votes, enc, x0, batch.mask_object)["twist"] < 1e-6   # tilt not counted
+    assert out.loss_terms(terms, raw, enc, x0, batch.mask_object)["twist"] < 1e-6             # nor the votes' tilt
     with_tilt = _rigid_label(setup, vertical_unit_deg=10.0, up=TILTED_UP)[0]
     assert with_tilt.loss_terms(terms, upright_votes, enc, x0, batch.mask_object)["twist"] > 0.1
 

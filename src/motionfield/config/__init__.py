@@ -131,7 +131,8 @@ class _open:
 
 
 def compose(overrides: Iterable[str] = (), preset: str | None = None, config_dir: Path | None = None) -> DictConfig:
-    """Compose ``conf/config.yaml`` with Hydra overrides (``preset`` is ``experiment=<preset>``)."""
+    """Compose ``conf/config.yaml`` with Hydra overrides (``preset`` is ``experiment=<preset>``); a bad override
+    (unknown key, syntax) raises :class:`ConfigError`."""
     from hydra import compose as hydra_compose
     from hydra import initialize_config_dir
     from hydra.core.global_hydra import GlobalHydra
@@ -143,9 +144,13 @@ def compose(overrides: Iterable[str] = (), preset: str | None = None, config_dir
     if was:  # inside a running Hydra app: compose in a fresh context
         saved = GlobalHydra.instance().hydra
         GlobalHydra.instance().clear()
+    from hydra.errors import HydraException
+
     try:
         with initialize_config_dir(str(config_dir or CONF_DIR), version_base="1.3"):
             cfg = hydra_compose(config_name="config", overrides=ov)
+    except HydraException as err:
+        raise ConfigError(f"overrides {ov}: {str(err).splitlines()[0]}") from None
     finally:
         if was:
             GlobalHydra.instance().initialize(saved)

@@ -212,8 +212,11 @@ class RigidConfig:
         tilt: predict the rotation about the horizontal axes too (true: SE(3)); false = translation and yaw only
             (4 DoF, x y z and the turn about the world's vertical, as every tabletop task here moves its object):
             the twist's tilt is zero in the prediction and left out of the twist loss, so the labels' tilt noise
-            (1-3 deg per prediction from the estimator / direct labels, against 0.2 for the simulator's) neither
-            trains the network nor tilts the object. Needs the camera pose ``T_bc`` (which way is up).
+            (1-3 deg per prediction from the estimator / direct labels, against 0.2 for the simulator's) is no
+            target of the twist and cannot tilt the object (with ``residual`` the per-pixel head still can; with
+            ``loss.alpha > 0`` the pixel loss still sees the tilted label motion). Ignored by the ``field``
+            output. The vertical is each video's ``T_bc`` z axis (a video without one: the optical axis), as for
+            ``vertical_unit_deg``; ``Policy.predict`` then needs ``T_bc``.
     """
 
     rotation_unit_deg: float = 0.5
@@ -246,7 +249,7 @@ class TrainConfig:
         resume: continue an interrupted run with the same config and data from its resume checkpoint.
         amp: bfloat16 autocast on CUDA (ignored on CPU).
         turn_oversample: every training frame whose label turns about the world's vertical by more than
-            ``policy.train.YAWING_DEG`` (3 deg) appears this many times per epoch (1 = off: each frame once). The
+            ``policy.diagnostics.YAWING_DEG`` (3 deg) appears this many times per epoch (1 = off: each frame once). The
             turning segments of a demo are short; this is how often the policy sees them. ``optim.epochs`` counts
             these longer epochs (so with ``steps: 0`` oversampling also trains longer).
     """

@@ -114,10 +114,12 @@ def compare_labels(ref: FrameSet, other: FrameSet) -> dict[str, float]:
 
 
 def policy_fit(checkpoint: str | Path, labels_dir: str | Path, max_train_frames: int = 600,
-               batch_size: int = 32) -> dict[str, float]:
+               batch_size: int = 0) -> dict[str, float]:
     """A trained policy's validation figures (``policy.train.validate``: motion EPE, direction cosine, yaw gain /
     error on the turning frames, ...) on ``max_train_frames`` evenly spaced frames of its own training split
-    (``train/...``, unaugmented) and on every frame of its validation split (``val/...``).
+    (``train/...``, unaugmented) and on every frame of its validation split (``val/...``; the training run itself
+    validates on at most ``policy.train.val_max_frames``). ``batch_size`` 0 = the training's
+    ``val_batch_size`` (a diffusion head draws its noise per batch).
 
     ``labels_dir`` must hold the labels the policy was trained on: its manifest's hash (videos, stride, labeler;
     not the label content) is checked against the checkpoint's, and the split rebuilt from the checkpoint's seed
@@ -137,6 +139,7 @@ def policy_fit(checkpoint: str | Path, labels_dir: str | Path, max_train_frames:
         raise ValueError(f"{root}: not the labels policy {checkpoint} was trained on (manifest {digest}, "
                          f"the checkpoint's {meta.get('labels_manifest')})")
     seed = int(meta.get("seed", 0))
+    batch_size = batch_size or policy.cfg.train.val_batch_size
     train_fs, val_fs, _ = load_framesets(policy.cfg, root, seed)
     if "val_videos" in meta and list(val_fs.names) != list(meta["val_videos"]):
         raise ValueError(f"{root}: the validation split rebuilt with seed {seed} is not the checkpoint's")
@@ -181,28 +184,35 @@ def main(argv: Sequence[str] | None = None) -> int:
         sp.add_argument("--json", help="also write the figures to this JSON file")
     args = p.parse_args(argv)
     try:
-        if args.cmd == "labels":
-            from motionfield.config import load
-            from motionfield.label.dataset import open_labels
-            from motionfield.policy.data import build_frameset
+        figures = _labels(args) if args.cmd == "labels" else policy_fit(args.checkpoint, args.labels,
+                                                                       args.train_frames)
+        if args.json:
+            from motionfield.io import save_json
 
-            pcfg = load(args.overrides).policy.effective()
-            sets = []
-            for folder in (args.reference, args.other):
-                manifest, videos = open_labels(Path(folder))
-                sets.append(build_frameset(videos, pcfg, int(manifest.get("stride", 1))))
-            figures = compare_labels(*sets)
-        else:
-            figures = policy_fit(args.checkpoint, args.labels, args.train_frames)
+            save_json(Path(args.json), {k: (None if v != v else v) for k, v in figures.items()})  # NaN -> null
     except (ValueError, OSError) as err:
         print(f"error: {err}", file=sys.stderr)
         return 1
-    if args.json:
-        from motionfield.io import save_json
-
-        save_json(Path(args.json), figures)
     print_figures(figures)
     return 0
+
+
+def _labels(args: argparse.Namespace) -> dict[str, float]:
+    """The ``labels`` command: both folders framed by the policy config (+ overrides), then compared."""
+    from motionfield.config import load
+    from motionfield.label.dataset import open_labels
+    from motionfield.policy.data import build_frameset
+
+    pcfg = load(args.overrides).policy.effective()
+    sets, strides = [], []
+    for folder in (args.reference, args.other):
+        manifest, videos = open_labels(Path(folder))
+        strides.append(int(manifest.get("stride", 1)))
+        sets.append(build_frameset(videos, pcfg, strides[-1]))
+    if strides[0] != strides[1]:
+        raise ValueError(f"{args.other}: labels of stride {strides[1]}, the reference's are {strides[0]} "
+                         "(the horizons would differ)")
+    return compare_labels(*sets)
 
 
 if __name__ == "__main__":

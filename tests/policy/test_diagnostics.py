@@ -96,4 +96,4 @@ def test_labels_command(tmp_path, capsys):
         assert main(bad) == 1
         err = capsys.readouterr().err
         assert says in err and "Traceback" not in err and len(err.strip().splitlines()) == 1
-    assert (ref / "manifest.json").exists() or any(ref.iterdir())  # the folder named by --json is untouched
+    assert ref.is_dir() and any(ref.iterdir())                     # the folder named by --json is untouched

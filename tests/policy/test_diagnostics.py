@@ -76,6 +76,14 @@ def test_compare_labels_finds_the_gain_and_sign(frames2):
         frames, **{k: getattr(frames, k)[keep] for k in ("rgb", "depth", "mask_object", "mask_target", "field",
                                                          "valid", "K", "up", "box", "video", "frame")}))
     assert part["frames_common"] == keep.sum() < len(frames) and part["frames_other"] == keep.sum()
+    tw = frame_twists(frames)                                     # what the other leaves out: video 1's frames
+    speed = np.linalg.norm(tw["translation_mm"], axis=1)
+    assert part["missing_frames"] == (~keep).sum() and same["missing_frames"] == 0
+    assert part["missing_turning_frames"] == (np.abs(tw["yaw_deg"][~keep]) > 3.0).sum() > 0
+    assert part["speed_missing_mm"] == pytest.approx(speed[~keep].mean()) != pytest.approx(speed[keep].mean())
+    assert part["speed_reference_mm"] == pytest.approx(speed[keep].mean())
+    assert part["yaw_missing_deg"] == pytest.approx(np.abs(tw["yaw_deg"][~keep]).mean())
+    assert np.isnan(same["speed_missing_mm"]) and np.isnan(same["yaw_missing_deg"])
     other = dataclasses.replace(frames, names=["x", "y", "z"])
     with pytest.raises(ValueError, match="share no frame"):
         compare_labels(frames, other)

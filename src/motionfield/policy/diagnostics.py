@@ -83,6 +83,11 @@ def compare_labels(ref: FrameSet, other: FrameSet) -> dict[str, float]:
     of the tilt difference), ``tilt_reference_deg`` / ``tilt_other_deg`` (mean tilt norm), ``translation_err_mm``
     (mean / ``_median``), ``translation_gain``, ``pixels_reference`` / ``pixels_other`` (mean labeled pixels);
     ``still_yaw_deg``: the other's mean |yaw| on the reference's still frames (|yaw| < :data:`STILL_DEG`).
+    What the other leaves out (frames it does not label, e.g. the direct method's when too few tracks survive the
+    horizon): ``missing_frames``, ``missing_turning_frames``, and the reference's own motion on them against the
+    common frames, ``speed_missing_mm`` / ``speed_reference_mm`` (mean norm of the centroid translation) and
+    ``yaw_missing_deg`` (mean |yaw|; NaN without missing frames): a label set that drops the fast frames teaches a
+    policy to move slowly.
     """
     tr, to = frame_twists(ref), frame_twists(other)
     kr, ko = _frame_keys(ref), _frame_keys(other)
@@ -97,6 +102,9 @@ def compare_labels(ref: FrameSet, other: FrameSet) -> dict[str, float]:
     turning, still = np.abs(yr) > YAWING_DEG, np.abs(yr) < STILL_DEG
     dv = np.linalg.norm(vr - vo, axis=1)
     nan = float("nan")
+    gone = np.asarray([i for i, k in enumerate(kr) if k not in io], np.int64)
+    speed_gone = np.linalg.norm(tr["translation_mm"][gone], axis=1)
+    yaw_gone = np.abs(tr["yaw_deg"][gone])
     return {
         "frames_reference": float(len(kr)), "frames_other": float(len(ko)), "frames_common": float(len(pairs)),
         "turning_frames": float(turning.sum()),
@@ -110,6 +118,10 @@ def compare_labels(ref: FrameSet, other: FrameSet) -> dict[str, float]:
         "translation_err_mm": float(dv.mean()), "translation_err_median_mm": float(np.median(dv)),
         "translation_gain": _gain(vr.ravel(), vo.ravel()),
         "pixels_reference": float(tr["pixels"][a].mean()), "pixels_other": float(to["pixels"][b].mean()),
+        "missing_frames": float(gone.size), "missing_turning_frames": float((yaw_gone > YAWING_DEG).sum()),
+        "speed_reference_mm": float(np.linalg.norm(vr, axis=1).mean()),
+        "speed_missing_mm": float(speed_gone.mean()) if gone.size else nan,
+        "yaw_missing_deg": float(yaw_gone.mean()) if gone.size else nan,
     }
 
 

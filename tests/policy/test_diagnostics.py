@@ -9,7 +9,7 @@ import pytest
 
 from motionfield.policy.config import PolicyConfig
 from motionfield.policy.data import build_frameset
-from motionfield.policy.diagnostics import compare_labels, frame_twists, main
+from motionfield.policy.diagnostics import YAWING_DEG, compare_labels, frame_twists, main
 from tests.policy import fake
 
 CFG = PolicyConfig(horizon=1)
@@ -79,8 +79,9 @@ def test_compare_labels_finds_the_gain_and_sign(frames2):
     tw = frame_twists(frames)                                     # what the other leaves out: video 1's frames
     speed = np.linalg.norm(tw["translation_mm"], axis=1)
     assert part["missing_frames"] == (~keep).sum() and same["missing_frames"] == 0
-    assert part["missing_turning_frames"] == (np.abs(tw["yaw_deg"][~keep]) > 3.0).sum() > 0
-    assert part["speed_missing_mm"] == pytest.approx(speed[~keep].mean()) != pytest.approx(speed[keep].mean())
+    assert part["missing_turning_frames"] == (np.abs(tw["yaw_deg"][~keep]) > YAWING_DEG).sum() > 0
+    assert part["speed_missing_mm"] == pytest.approx(speed[~keep].mean())
+    assert speed[~keep].mean() != pytest.approx(speed[keep].mean(), rel=0.05)   # the two subsets differ
     assert part["speed_reference_mm"] == pytest.approx(speed[keep].mean())
     assert part["yaw_missing_deg"] == pytest.approx(np.abs(tw["yaw_deg"][~keep]).mean())
     assert np.isnan(same["speed_missing_mm"]) and np.isnan(same["yaw_missing_deg"])

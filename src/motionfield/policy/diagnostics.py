@@ -102,7 +102,7 @@ def compare_labels(ref: FrameSet, other: FrameSet) -> dict[str, float]:
     turning, still = np.abs(yr) > YAWING_DEG, np.abs(yr) < STILL_DEG
     dv = np.linalg.norm(vr - vo, axis=1)
     nan = float("nan")
-    gone = np.asarray([i for i, k in enumerate(kr) if k not in io], np.int64)
+    gone = np.setdiff1d(np.arange(len(kr)), a)                  # reference frames the other does not label
     speed_gone = np.linalg.norm(tr["translation_mm"][gone], axis=1)
     yaw_gone = np.abs(tr["yaw_deg"][gone])
     return {

@@ -564,6 +564,7 @@ label:
       keep_fraction: 0.1
       tracker:
         name: lk
+        background: keep
         fb_threshold_px: 1.0
         max_patch_error: 20.0
         lk:
@@ -591,6 +592,7 @@ label:
       device: auto
   tracker:
     name: lk
+    background: keep
     fb_threshold_px: 1.0
     max_patch_error: 20.0
     lk:
@@ -662,6 +664,7 @@ eval_estimator:
     min_mask_pixels: 20
     tracker:
       name: lk
+      background: keep
       fb_threshold_px: 1.0
       max_patch_error: 20.0
       lk:
@@ -730,6 +733,7 @@ policy:
     - diffusion.masked_noise=false
     no_mask_aug:
     - augment.mask=false
+  task_overrides: {}
   labels_dir: data/labels
   out_dir: models/policy
   resume_dir: models/policy_resume

@@ -26,6 +26,7 @@ waving:
   min_mask_pixels: 20
   tracker:
     name: lk
+    background: keep              # keep | mean | inpaint: fill outside the object mask before tracking
     fb_threshold_px: 1.0
     max_patch_error: 20.0
     lk:

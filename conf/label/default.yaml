@@ -27,6 +27,7 @@ segmenter:
     keep_fraction: 0.1
     tracker:
       name: lk
+      background: keep              # keep | mean | inpaint: fill outside the object mask before tracking
       fb_threshold_px: 1.0
       max_patch_error: 20.0
       lk:
@@ -54,6 +55,7 @@ segmenter:
     device: auto
 tracker:
   name: lk
+  background: keep              # keep | mean | inpaint: fill outside the object mask before tracking
   fb_threshold_px: 1.0
   max_patch_error: 20.0
   lk:

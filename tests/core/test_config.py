@@ -7,7 +7,7 @@ from motionfield import config as C
 
 
 def test_presets_compose_and_validate():
-    for preset in ("smoke", "tiny", "ablations", "paper"):
+    for preset in ("smoke", "tiny", "small", "ablations", "paper"):
         cfg = C.load(preset=preset)
         assert cfg.run.preset == preset
 

@@ -74,7 +74,7 @@ def test_evaluate_config_errors_are_one_line():
         evaluation_sim_config(cfg.sim, ["no_such_key=1"])
 
 
-@pytest.mark.parametrize("preset", ["smoke", "tiny", "paper"])
+@pytest.mark.parametrize("preset", ["smoke", "tiny", "small", "paper"])
 def test_every_dag_method_has_its_policy_trained(preset):
     """Each ``pipeline.methods`` entry is an ``evaluate.methods`` entry whose policy ``pipeline.policies`` trains
     (so the evaluate matrix of dvc.yaml finds every checkpoint it needs)."""

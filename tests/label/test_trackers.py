@@ -9,7 +9,7 @@ import pytest
 
 from motionfield.config import ConfigError
 from motionfield.label.optional import MissingBackendError
-from motionfield.label.trackers import TRACKERS, CoTrackerConfig, Tracker, TrackerConfig, build_tracker
+from motionfield.label.trackers import TRACKERS, CoTrackerConfig, LKConfig, Tracker, TrackerConfig, build_tracker
 from tests.label.synth import shift_image, texture, to_u8
 
 SHIFT = np.array([1.3, -0.6])
@@ -153,3 +153,54 @@ def test_patch_error_takes_more_points_than_one_remap_call():
     e = patch_error(a, np.roll(a, 1, axis=1), p, p)
     assert e.shape == (40000,) and (e[:5] == patch_error(a, np.roll(a, 1, axis=1), p[:5], p[:5])).all()
     assert patch_error(a, a, p, p).max() == 0.0
+
+
+def _object_on_background(shift=(2.4, -1.1), h=96, w=128, seed=5):
+    """A textured disc moved by ``shift`` over a textured static background -> frames (2,H,W,3), masks (2,H,W),
+    the disc's centre and radius."""
+    rng = np.random.default_rng(seed)
+    bg, obj = texture(h, w, rng), texture(h, w, rng, tint=(0.9, 0.6, 0.4))
+    vs, us = np.mgrid[0:h, 0:w]
+    c, r = np.array([60.0, 48.0]), 20.0
+    masks = np.stack([(us - c[0] - d[0]) ** 2 + (vs - c[1] - d[1]) ** 2 <= r * r for d in ((0.0, 0.0), shift)])
+    f1 = np.where(masks[1][..., None], shift_image(obj, *shift), bg)
+    frames = np.stack([to_u8(np.where(masks[0][..., None], obj, bg)), to_u8(f1)])
+    return frames, masks, c, r
+
+
+def test_filled_background_removes_the_outline_bias_of_a_window_tracker():
+    """At the outline LK's window averages the object's motion with the static background's; with the background
+    filled (the masks given) the outline points move as the object does."""
+    shift = np.array([2.4, -1.1])
+    frames, masks, c, r = _object_on_background(tuple(shift))
+    pts = grid_points(96, 128, 4, 1)
+    pts = pts[masks[0][pts[:, 1].astype(int), pts[:, 0].astype(int)]]
+    outline = np.linalg.norm(pts - c, axis=1) > r - 3
+    err = {}
+    for bg in ("keep", "mean", "inpaint"):
+        tr = build_tracker(TrackerConfig(name="lk", background=bg, lk=LKConfig(win_size=9))).track(frames, pts, masks)
+        ok = tr.valid & outline
+        assert ok.sum() > 50, bg
+        err[bg] = np.linalg.norm(tr.points1[ok] - pts[ok] - shift, axis=1).mean()
+    assert err["mean"] < 0.6 * err["keep"] and err["inpaint"] < 0.6 * err["keep"], err
+    # without masks, or with `keep`, the frames are tracked as given
+    a = build_tracker(TrackerConfig(name="lk", background="mean")).track(frames, pts)
+    b = build_tracker(TrackerConfig(name="lk")).track(frames, pts, masks)
+    np.testing.assert_array_equal(a.points1, b.points1)
+
+
+def test_fill_background_modes_and_bad_masks():
+    from motionfield.label.trackers import fill_background
+
+    frames, masks, _, _ = _object_on_background()
+    masks = masks.copy()
+    masks[1] = False                          # an empty mask keeps its frame
+    out = fill_background(frames, masks, "mean")
+    np.testing.assert_array_equal(out[1], frames[1])
+    np.testing.assert_array_equal(out[0][masks[0]], frames[0][masks[0]])
+    assert (out[0][~masks[0]] == frames[0][masks[0]].mean(axis=0).round().astype(np.uint8)).all()
+    assert fill_background(frames, masks, "keep") is frames
+    with pytest.raises(ValueError, match="masks must be"):
+        build_tracker(TrackerConfig(background="mean")).track(frames, grid_points(96, 128, 8, 8), masks[:, :10])
+    with pytest.raises(ConfigError, match="tracker.background"):
+        TrackerConfig(background="blur")

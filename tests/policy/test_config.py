@@ -10,7 +10,7 @@ def test_head_names_match_registry():
     assert sorted(HEAD_NAMES) == HEADS.names()
 
 
-@pytest.mark.parametrize("preset", ["smoke", "tiny", "paper"])
+@pytest.mark.parametrize("preset", ["smoke", "tiny", "small", "paper"])
 def test_presets_validate_with_every_variant(preset):
     p = load(preset=preset).policy
     assert p.height % p.model.multiple == 0 and p.width % p.model.multiple == 0
@@ -44,6 +44,9 @@ def test_variant_overrides_apply_and_name_the_folder():
     ({"augment": {"mask_prob": 1.5}}, "policy.augment.mask_prob=1.5"),
     ({"variants": {"bad": ["diffusion.nonsense=1"]}}, "unknown key policy.diffusion.nonsense"),
     ({"variants": {"bad": ["task=push"]}}, "cannot change"),
+    ({"task_overrides": {"track": ["rigid.nonsense=1"]}}, "policy.task_overrides.track"),
+    ({"task_overrides": {"track": ["labeler=oracle"]}}, "cannot change"),
+    ({"task_overrides": {"track": ["rigid.tilt"]}}, "'dotted.key=value'"),
     ({"optim": {"lr": "fast"}}, "policy.optim.lr"),
     ({"nonsense": 1}, "policy.nonsense"),
 ])
@@ -56,6 +59,28 @@ def test_bad_values_fail_with_one_line(policy, needle):
 def test_command_line_variant_definition():
     cfg = load(["policy.variant=slow", "+policy.variants.slow=['optim.lr=1e-5']"], preset="smoke")
     assert cfg.policy.effective().optim.lr == pytest.approx(1e-5)
+
+
+def test_task_overrides_apply_to_their_task_only_and_before_the_variant():
+    ov = {"track": ["rigid.tilt=false", "augment.mask=true", "optim.lr=2e-4"]}
+    tr = PolicyConfig(task="track", variant="no_mask_aug", task_overrides=ov).effective()
+    assert tr.rigid.tilt is False and tr.optim.lr == pytest.approx(2e-4)
+    assert tr.augment.mask is False          # the variant's override comes last
+    assert tr.task == "track" and tr.variant == "no_mask_aug" and tr.task_overrides == ov
+    ro = PolicyConfig(task="rotate", task_overrides=ov)
+    assert ro.effective() is ro and ro.rigid.tilt is True
+    with pytest.raises(ConfigError, match=r"policy\.task_overrides\.track: .*optim\.lr"):
+        PolicyConfig(task="track", task_overrides={"track": ["optim.lr=fast"]}).effective()
+
+
+def test_small_preset_keeps_the_tilt_on_track_only():
+    from dataclasses import replace
+
+    p = load(preset="small").policy
+    tilt = {t: replace(p, task=t).effective().rigid.tilt for t in ("rotate", "track", "push", "wrench", "insert")}
+    assert tilt == {"rotate": False, "track": True, "push": False, "wrench": False, "insert": False}
+    assert replace(p, task="wrench").effective().train_augment().mirror_prob == 0.0
+    assert replace(p, task="push").effective().train_augment().mirror_prob == 0.5
 
 
 def test_full_variant_is_identity():
@@ -76,7 +101,7 @@ def test_dvc_matrix_matches_the_config():
     assert "policy.variant=${item.policy.variant}" in st["cmd"]
     assert "policy" in st["params"]
     assert "data/labels/${item.task}/${item.policy.labeler}" in st["deps"]
-    for preset in ("smoke", "tiny", "paper"):
+    for preset in ("smoke", "tiny", "small", "paper"):
         cfg = load(preset=preset)
         for spec in cfg.pipeline.policies:
             assert spec.head in HEAD_NAMES

@@ -163,7 +163,8 @@ def load_waving(root: Path, wc: WavingEvalConfig, tracker: Tracker, seed: int,
         rng = np.random.default_rng([seed, vi])
         oracle = OracleLabeler() if v.depth_clean is not None else None
         pairs = [WavingPair(vi, t, t + wc.stride, m[t],
-                            tracker.track(v.rgb[t:t + wc.stride + 1], sample_object_points(m[t], rng, wc.sampling)),
+                            tracker.track(v.rgb[t:t + wc.stride + 1], sample_object_points(m[t], rng, wc.sampling),
+                                          m[t:t + wc.stride + 1]),
                             None if oracle is None else oracle.label(v, t, t + wc.stride, m[t], None, obj=wc.object))
                  for t in frames]
         out.append(WavingVideo(video=v, object_name=object_name(v), pairs=pairs))

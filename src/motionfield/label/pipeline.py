@@ -152,7 +152,8 @@ def label_video(path: Path, lc: LabelConfig, be: Backends, seed: int, out_dir: P
         for t in frames[s:s + CHUNK]:
             tracks = None
             if be.tracker is not None:
-                tracks = be.tracker.track(video.rgb[t:t + lc.stride + 1], sample_object_points(obj[t], rng, sampling))
+                tracks = be.tracker.track(video.rgb[t:t + lc.stride + 1], sample_object_points(obj[t], rng, sampling),
+                                          obj[t:t + lc.stride + 1])
             pairs.append((t, t + lc.stride, obj[t], tracks))
         sec["track"] += time.perf_counter() - t0
         t0 = time.perf_counter()

@@ -5,7 +5,9 @@ adds, for all of them: the forward-backward check (track back from the last fram
 that do not return within ``fb_threshold_px``), a photometric check (reject points whose 7x7 grey patch at the
 end differs from the one at the start by more than ``max_patch_error`` grey levels on average: dense flows such
 as DIS interpolate smoothly over occluded regions, so forward and backward agree there and only appearance
-tells), and rejects points that leave the image.
+tells), and rejects points that leave the image. Given the clip's object masks, it can first fill every frame's
+background (``tracker.background``): a window tracker at the outline otherwise averages the object's motion with
+the static background's and under-states it (README, "Tracking at the outline").
 
 Backends: ``lk`` (OpenCV pyramidal Lucas-Kanade), ``dis`` (OpenCV DIS dense optical flow sampled at the points),
 ``cotracker`` (CoTracker3 offline from a local checkpoint; needs the ``cotracker`` package).
@@ -103,12 +105,16 @@ class TrackerConfig:
 
     Attributes:
         name: registered backend (``lk``, ``dis``, ``cotracker``).
+        background: what the tracker sees outside each frame's object mask when the caller passes the masks
+            (``BACKGROUNDS``): ``keep`` (the image as it is), ``mean`` (the frame's mean object colour) or
+            ``inpaint`` (OpenCV Telea inpainting from the object inward-out; slower on large frames).
         fb_threshold_px: forward-backward tolerance in pixels; <= 0 disables the check.
         max_patch_error: photometric tolerance, mean absolute grey-level (0-255) difference of the 7x7 patches
             around the start and end points; <= 0 disables the check.
     """
 
     name: str = "lk"
+    background: str = "keep"
     fb_threshold_px: float = 1.0
     max_patch_error: float = 20.0
     lk: LKConfig = field(default_factory=LKConfig)
@@ -117,27 +123,60 @@ class TrackerConfig:
 
     def __post_init__(self) -> None:
         check(self.name in TRACKERS, "tracker.name", self.name, f"must be one of {TRACKERS.names()}")
+        check(self.background in BACKGROUNDS, "tracker.background", self.background,
+              f"must be one of {list(BACKGROUNDS)}")
+
+
+#: What a tracker sees outside the object mask (``TrackerConfig.background``).
+BACKGROUNDS: tuple[str, ...] = ("keep", "mean", "inpaint")
+
+
+def fill_background(frames: np.ndarray, masks: np.ndarray, mode: str) -> np.ndarray:
+    """``frames`` (S,H,W,3 uint8) with the pixels outside ``masks`` (S,H,W bool) replaced (``mode`` in
+    ``BACKGROUNDS``); a frame whose mask is empty is kept as it is."""
+    if mode == "keep":
+        return frames
+    import cv2
+
+    out = frames.copy()
+    for i, (f, m) in enumerate(zip(frames, masks)):
+        if not m.any():
+            continue
+        if mode == "mean":
+            out[i][~m] = f[m].mean(axis=0).round().astype(np.uint8)
+        else:
+            out[i] = cv2.inpaint(np.ascontiguousarray(f), (~m).astype(np.uint8), 3, cv2.INPAINT_TELEA)
+    return out
 
 
 # ------------------------------------------------------------------------------------------------ backends
 class Tracker(ABC):
     """Tracks points from the first to the last frame of a short clip."""
 
-    def __init__(self, fb_threshold_px: float = 1.0, max_patch_error: float = 20.0):
+    def __init__(self, fb_threshold_px: float = 1.0, max_patch_error: float = 20.0, background: str = "keep"):
         self.fb_threshold_px = float(fb_threshold_px)
         self.max_patch_error = float(max_patch_error)
+        check(background in BACKGROUNDS, "tracker.background", background, f"must be one of {list(BACKGROUNDS)}")
+        self.background = background
 
     @abstractmethod
     def _track_once(self, frames: np.ndarray, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """One pass: ``frames`` ``S,H,W,3`` uint8, ``points`` ``N,2`` in ``frames[0]``
         -> (``N,2`` in ``frames[-1]``, ok ``N`` bool)."""
 
-    def track(self, frames: np.ndarray, points0: np.ndarray) -> Tracks:
-        """Track ``points0`` (``N,2`` (u, v) in ``frames[0]``) to ``frames[-1]``; ``frames`` ``S,H,W,3`` uint8, S>=2."""
+    def track(self, frames: np.ndarray, points0: np.ndarray, masks: np.ndarray | None = None) -> Tracks:
+        """Track ``points0`` (``N,2`` (u, v) in ``frames[0]``) to ``frames[-1]``; ``frames`` ``S,H,W,3`` uint8, S>=2.
+        ``masks`` (S,H,W bool, optional): the object in each frame; with them the background is filled as
+        ``self.background`` says before tracking (without them, or with ``keep``, the frames are used as given)."""
         frames = np.asarray(frames)
         if frames.ndim != 4 or frames.shape[0] < 2 or frames.shape[-1] != 3 or frames.dtype != np.uint8:
             raise ValueError(f"{type(self).__name__}: frames must be S,H,W,3 uint8 with S >= 2, got "
                              f"{frames.shape} {frames.dtype}")
+        if masks is not None and self.background != "keep":
+            masks = np.asarray(masks, bool)
+            if masks.shape != frames.shape[:3]:
+                raise ValueError(f"{type(self).__name__}: masks must be {frames.shape[:3]} (S,H,W), got {masks.shape}")
+            frames = fill_background(frames, masks, self.background)
         p0 = np.asarray(points0, dtype=np.float32).reshape(-1, 2)
         n = p0.shape[0]
         if n == 0:
@@ -200,8 +239,9 @@ def patch_error(rgb0: np.ndarray, rgb1: np.ndarray, points0: np.ndarray, points1
 class LucasKanadeTracker(Tracker):
     """OpenCV pyramidal Lucas-Kanade from ``frames[0]`` directly to ``frames[-1]`` (sub-pixel)."""
 
-    def __init__(self, cfg: LKConfig | None = None, fb_threshold_px: float = 1.0, max_patch_error: float = 20.0):
-        super().__init__(fb_threshold_px, max_patch_error)
+    def __init__(self, cfg: LKConfig | None = None, fb_threshold_px: float = 1.0, max_patch_error: float = 20.0,
+                 background: str = "keep"):
+        super().__init__(fb_threshold_px, max_patch_error, background)
         self.cfg = cfg or LKConfig()
 
     def _track_once(self, frames: np.ndarray, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -230,8 +270,9 @@ def sample_flow(flow: np.ndarray, points: np.ndarray) -> np.ndarray:
 class DISTracker(Tracker):
     """OpenCV DIS dense optical flow ``frames[0] -> frames[-1]``, bilinearly sampled at the points."""
 
-    def __init__(self, cfg: DISConfig | None = None, fb_threshold_px: float = 1.0, max_patch_error: float = 20.0):
-        super().__init__(fb_threshold_px, max_patch_error)
+    def __init__(self, cfg: DISConfig | None = None, fb_threshold_px: float = 1.0, max_patch_error: float = 20.0,
+                 background: str = "keep"):
+        super().__init__(fb_threshold_px, max_patch_error, background)
         self.cfg = cfg or DISConfig()
 
     def dense_flow(self, rgb0: np.ndarray, rgb1: np.ndarray) -> np.ndarray:
@@ -261,8 +302,9 @@ class CoTrackerTracker(Tracker):
 
     INSTALL_HINT = "pip install git+https://github.com/facebookresearch/co-tracker"
 
-    def __init__(self, cfg: CoTrackerConfig | None = None, fb_threshold_px: float = 1.0, max_patch_error: float = 20.0):
-        super().__init__(fb_threshold_px, max_patch_error)
+    def __init__(self, cfg: CoTrackerConfig | None = None, fb_threshold_px: float = 1.0, max_patch_error: float = 20.0,
+                 background: str = "keep"):
+        super().__init__(fb_threshold_px, max_patch_error, background)
         self.cfg = cfg or CoTrackerConfig()
         predictor = require_package("cotracker.predictor", "tracker 'cotracker'", self.INSTALL_HINT)
         ckpt = require_checkpoint(self.cfg.checkpoint, "tracker 'cotracker'", "tracker.cotracker.checkpoint")
@@ -288,4 +330,4 @@ class CoTrackerTracker(Tracker):
 def build_tracker(cfg: TrackerConfig) -> Tracker:
     """The configured tracker (its own sub-config is ``cfg.<name>``)."""
     return TRACKERS.get(cfg.name)(getattr(cfg, cfg.name), fb_threshold_px=cfg.fb_threshold_px,
-                                  max_patch_error=cfg.max_patch_error)
+                                  max_patch_error=cfg.max_patch_error, background=cfg.background)

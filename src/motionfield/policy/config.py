@@ -285,6 +285,10 @@ class PolicyConfig:
         variant: ``full`` or a key of ``variants``.
         variants: name -> dotted overrides of this group (keys relative to ``policy.``), e.g.
             ``[diffusion.masked_noise=false]``.
+        task_overrides: task -> dotted overrides of this group applied to that task's trainings only (before
+            the variant's), for a setting one task needs and the others do not: e.g. ``{track:
+            [rigid.tilt=true]}`` where ``rigid.tilt`` is false (the pen pitches 40-60 deg on track, the other
+            tasks' objects stay upright). Like the variants they live in config, so ``params.yaml`` carries them.
         labels_dir: repo-relative root of the labeled datasets.
         out_dir: repo-relative root of the trained policies; one folder per training, see :meth:`model_dir`.
         resume_dir: repo-relative root of resume checkpoints (not a DVC output, so it survives DVC deleting the
@@ -321,6 +325,7 @@ class PolicyConfig:
         "no_masked_noise": ["diffusion.masked_noise=false"],
         "no_mask_aug": ["augment.mask=false"],
     })
+    task_overrides: dict[str, list[str]] = field(default_factory=dict)
     labels_dir: str = "data/labels"
     out_dir: str = "models/policy"
     resume_dir: str = "models/policy_resume"
@@ -373,6 +378,11 @@ class PolicyConfig:
                   "variant names must be non-empty, without '/' or '-'")
             for ov in overrides:
                 _check_override(f"policy.variants.{name}", ov, self)
+        for name, overrides in self.task_overrides.items():
+            check(bool(name) and "/" not in name, "policy.task_overrides", name,
+                  "keys must be task names (non-empty, without '/')")
+            for ov in overrides:
+                _check_override(f"policy.task_overrides.{name}", ov, self)
 
     @property
     def model_name(self) -> str:
@@ -393,18 +403,24 @@ class PolicyConfig:
         return self.augment
 
     def effective(self) -> "PolicyConfig":
-        """This config with the variant's overrides applied (``variant`` kept as the name); validated."""
-        if self.variant == FULL_VARIANT:
+        """This config with ``task_overrides[task]`` and then the variant's overrides applied (``task`` and
+        ``variant`` kept as the names); validated."""
+        overrides = [*self.task_overrides.get(self.task, []),
+                     *(self.variants[self.variant] if self.variant != FULL_VARIANT else [])]
+        if not overrides:
             return self
         from omegaconf import OmegaConf
         from omegaconf.errors import OmegaConfBaseException
 
         base = OmegaConf.structured(self)
         try:
-            merged = OmegaConf.merge(base, OmegaConf.from_dotlist(list(self.variants[self.variant])))
+            merged = OmegaConf.merge(base, OmegaConf.from_dotlist(overrides))
             return OmegaConf.to_object(merged)
         except OmegaConfBaseException as err:
-            raise ConfigError(f"policy.variants.{self.variant}: {str(err).splitlines()[0]}") from None
+            where = " / ".join([f"policy.task_overrides.{self.task}"] * bool(self.task_overrides.get(self.task))
+                               + [f"policy.variants.{self.variant}"] * (self.variant != FULL_VARIANT))
+            key = f"policy.{err.full_key}: " if getattr(err, "full_key", None) else ""
+            raise ConfigError(f"{where}: {key}{str(err).splitlines()[0]}") from None
 
 
 def model_name(head: str, variant: str = FULL_VARIANT) -> str:
@@ -419,12 +435,12 @@ def model_dir(out_dir: str, task: str, labeler: str, head: str, variant: str = F
 
 
 def _check_override(key: str, override: str, cfg: PolicyConfig) -> None:
-    """``override`` is ``a.b.c=value`` naming an existing field of ``cfg`` (not a variant field itself)."""
+    """``override`` is ``a.b.c=value`` naming an existing field of ``cfg`` (not a variant / task field itself)."""
     check("=" in override, key, override, "each override must be 'dotted.key=value'")
     path = override.split("=", 1)[0].strip()
     parts = path.split(".")
-    check(parts[0] not in ("variant", "variants", "task", "labeler", "head"), key, override,
-          "a variant cannot change policy.variant(s), task, labeler or head")
+    check(parts[0] not in ("variant", "variants", "task_overrides", "task", "labeler", "head"), key, override,
+          "an override cannot change policy.variant(s), task_overrides, task, labeler or head")
     obj: object = cfg
     for part in parts:
         check(hasattr(obj, part), key, override, f"unknown key policy.{path}")

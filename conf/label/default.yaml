@@ -27,7 +27,7 @@ segmenter:
     keep_fraction: 0.1
     tracker:
       name: lk
-      background: keep              # keep | mean | inpaint: fill outside the object mask before tracking
+      background: keep              # keep only: the mask of the frame it warps to is not known yet
       fb_threshold_px: 1.0
       max_patch_error: 20.0
       lk:

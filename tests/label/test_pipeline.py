@@ -91,3 +91,33 @@ def test_label_stage_fails_cleanly_without_videos(tmp_path):
     with pytest.raises(FileNotFoundError, match="no videos"):
         run_stage("label", run, [f"label.videos={tmp_path / 'empty'}"], preset="smoke", root=tmp_path)
     assert not (tmp_path / "data/labels").exists() or not any((tmp_path / "data/labels").rglob("manifest.json"))
+
+
+def test_label_stage_gives_the_tracker_each_frames_mask(tmp_path, monkeypatch):
+    """With ``label.tracker.background`` the stage hands the tracker the object masks of the pair's frames, and
+    the manifest records the setting."""
+    from motionfield.label.trackers import Tracker
+
+    seen = []
+    track = Tracker.track
+
+    def spy(self, frames, points0, masks=None):
+        seen.append((np.asarray(frames).shape, None if masks is None else np.asarray(masks).copy()))
+        return track(self, frames, points0, masks)
+
+    monkeypatch.setattr(Tracker, "track", spy)
+    vids = tmp_path / "my_videos"
+    write_authors_clip(vids, num_frames=4)
+    run_stage("label", run, [f"label.videos={vids}", "label.task=demo", "label.labeler.name=direct",
+                             "label.segmenter.name=grabcut", "label.tracker.name=lk", "label.max_frames=0",
+                             "label.tracker.background=mean"], preset="smoke", root=tmp_path)
+    man, videos = open_labels(tmp_path / "data/labels/demo/direct")
+    assert man["tracker_background"] == "mean"
+    pair_calls = [m for shape, m in seen if m is not None]
+    assert len(pair_calls) == 3                  # one per labeled pair; grabcut's own warps pass no masks
+    mo = videos[0].mask_object                   # the masks of the labeled frames 0, 1, 2
+    for i, m in enumerate(pair_calls):
+        assert m.shape == (2, 96, 128) and m[0].any()
+        np.testing.assert_array_equal(m[0], mo[i])   # frame t's mask, then frame t + 1's
+        if i + 1 < len(mo):
+            np.testing.assert_array_equal(m[1], mo[i + 1])

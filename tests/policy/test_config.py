@@ -69,8 +69,19 @@ def test_task_overrides_apply_to_their_task_only_and_before_the_variant():
     assert tr.task == "track" and tr.variant == "no_mask_aug" and tr.task_overrides == ov
     ro = PolicyConfig(task="rotate", task_overrides=ov)
     assert ro.effective() is ro and ro.rigid.tilt is True
-    with pytest.raises(ConfigError, match=r"policy\.task_overrides\.track: .*optim\.lr"):
+    with pytest.raises(ConfigError, match=r"^policy\.task_overrides\.track: .*optim\.lr"):
         PolicyConfig(task="track", task_overrides={"track": ["optim.lr=fast"]}).effective()
+    with pytest.raises(ConfigError, match=r"^policy\.task_overrides\.track: policy\.horizon=0"):
+        PolicyConfig(task="track", variant="no_mask_aug", task_overrides={"track": ["horizon=0"]}).effective()
+
+
+def test_task_overrides_are_checked_at_load():
+    with pytest.raises(ConfigError, match="policy.task_overrides='trak': unknown task"):
+        load(["+policy.task_overrides.trak=['rigid.tilt=true']"], preset="smoke")
+    with pytest.raises(ConfigError, match=r"policy\.task_overrides\.push: policy\.horizon=0"):
+        load(["+policy.task_overrides.push=['horizon=0']"], preset="smoke")
+    assert load(["+policy.task_overrides.push=['horizon=2']"], preset="smoke").policy.task_overrides == {
+        "push": ["horizon=2"]}
 
 
 def test_small_preset_keeps_the_tilt_on_track_only():

@@ -267,7 +267,7 @@ def _header(name: str, frames: int, hw: tuple[int, int]) -> LabeledVideo:
 
 def manifest_extra(lc: LabelConfig, results: list[VideoResult]) -> dict[str, Any]:
     return {"object": lc.object, "target": lc.target, "segmenter": lc.segmenter.name, "tracker": lc.tracker.name,
-            "frame_counts": {r.name: r.frames for r in results}}
+            "tracker_background": lc.tracker.background, "frame_counts": {r.name: r.frames for r in results}}
 
 
 def run(cfg: Any, ctx: Any) -> dict[str, float]:

@@ -73,6 +73,8 @@ class GrabCutConfig:
         check(self.box_margin >= 0, "segmenter.grabcut.box_margin", self.box_margin, "must be >= 0")
         check(self.crop_margin > 0, "segmenter.grabcut.crop_margin", self.crop_margin, "must be > 0")
         check(self.min_tracks >= 3, "segmenter.grabcut.min_tracks", self.min_tracks, "must be >= 3")
+        check(self.tracker.background == "keep", "segmenter.grabcut.tracker.background", self.tracker.background,
+              "must be keep (the tracker warps the mask to a frame whose mask it does not have yet)")
         check(0 <= self.keep_fraction <= 1, "segmenter.grabcut.keep_fraction", self.keep_fraction, "must be in [0,1]")
 
 

@@ -107,7 +107,8 @@ class TrackerConfig:
         name: registered backend (``lk``, ``dis``, ``cotracker``).
         background: what the tracker sees outside each frame's object mask when the caller passes the masks
             (``BACKGROUNDS``): ``keep`` (the image as it is), ``mean`` (the frame's mean object colour) or
-            ``inpaint`` (OpenCV Telea inpainting from the object inward-out; slower on large frames).
+            ``inpaint`` (OpenCV Telea inpainting of the background from the object's border colours; ~0.25 s
+            per 640x480 frame).
         fb_threshold_px: forward-backward tolerance in pixels; <= 0 disables the check.
         max_patch_error: photometric tolerance, mean absolute grey-level (0-255) difference of the 7x7 patches
             around the start and end points; <= 0 disables the check.

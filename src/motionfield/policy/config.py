@@ -14,7 +14,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
-from motionfield.config import ConfigError, check, register_group
+from motionfield.config import ConfigError, check, register_check, register_group
 from motionfield.config.training import AdamWConfig, HuberLossConfig, check_adamw, check_loss
 from motionfield.estimator.config import INTRINSICS_VARIANTS, UNetConfig
 
@@ -404,23 +404,29 @@ class PolicyConfig:
 
     def effective(self) -> "PolicyConfig":
         """This config with ``task_overrides[task]`` and then the variant's overrides applied (``task`` and
-        ``variant`` kept as the names); validated."""
-        overrides = [*self.task_overrides.get(self.task, []),
-                     *(self.variants[self.variant] if self.variant != FULL_VARIANT else [])]
-        if not overrides:
-            return self
-        from omegaconf import OmegaConf
-        from omegaconf.errors import OmegaConfBaseException
+        ``variant`` kept as the names); validated. A bad value fails naming the override list it came from."""
+        out = self
+        steps = [(f"policy.task_overrides.{self.task}", self.task_overrides.get(self.task, [])),
+                 (f"policy.variants.{self.variant}", self.variants.get(self.variant, []))]
+        for where, overrides in steps:
+            if overrides:
+                out = _merged(out, overrides, where)
+        return out
 
-        base = OmegaConf.structured(self)
-        try:
-            merged = OmegaConf.merge(base, OmegaConf.from_dotlist(overrides))
-            return OmegaConf.to_object(merged)
-        except OmegaConfBaseException as err:
-            where = " / ".join([f"policy.task_overrides.{self.task}"] * bool(self.task_overrides.get(self.task))
-                               + [f"policy.variants.{self.variant}"] * (self.variant != FULL_VARIANT))
-            key = f"policy.{err.full_key}: " if getattr(err, "full_key", None) else ""
-            raise ConfigError(f"{where}: {key}{str(err).splitlines()[0]}") from None
+
+def _merged(cfg: PolicyConfig, overrides: list[str], where: str) -> PolicyConfig:
+    """``cfg`` with the dotted ``overrides`` applied and validated; errors name ``where`` and the key."""
+    from omegaconf import OmegaConf
+    from omegaconf.errors import OmegaConfBaseException
+
+    try:
+        merged = OmegaConf.merge(OmegaConf.structured(cfg), OmegaConf.from_dotlist(list(overrides)))
+        return OmegaConf.to_object(merged)
+    except OmegaConfBaseException as err:
+        key = f"policy.{err.full_key}: " if getattr(err, "full_key", None) else ""
+        raise ConfigError(f"{where}: {key}{str(err).splitlines()[0]}") from None
+    except ConfigError as err:
+        raise ConfigError(f"{where}: {err}") from None
 
 
 def model_name(head: str, variant: str = FULL_VARIANT) -> str:
@@ -448,3 +454,18 @@ def _check_override(key: str, override: str, cfg: PolicyConfig) -> None:
 
 
 register_group("policy", PolicyConfig)
+
+
+@register_check
+def _task_overrides_name_tasks(cfg) -> None:
+    """``policy.task_overrides`` keys are simulated tasks (a misspelt one would silently apply nowhere), and
+    every task's overrides apply (so a bad value fails at load, not hours later when its training starts)."""
+    if not cfg.policy.task_overrides:
+        return
+    from dataclasses import replace
+
+    from motionfield.sim.tasks import TASKS
+
+    for name in cfg.policy.task_overrides:
+        check(name in TASKS, "policy.task_overrides", name, f"unknown task; the tasks are {sorted(TASKS)}")
+        replace(cfg.policy, task=name).effective()

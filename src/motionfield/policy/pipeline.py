@@ -90,7 +90,7 @@ def run(cfg: Any, ctx: StageContext, hooks: TrainHooks | None = None) -> dict[st
     store = ResumeStore(ctx.out(Path(pcfg.resume_dir) / pcfg.task / pcfg.labeler / pcfg.model_name), key)
     if dist.is_main:
         ctx.log_params({"policy.effective." + k: v for k, v in flatten(to_dict(pcfg)).items()
-                        if k.startswith(("diffusion.", "augment."))})
+                        if k.startswith(("diffusion.", "augment.", "rigid."))})
         log.info("train_policy %s: %d train frames (%d videos), %d val frames (%d videos), %d parameters",
                  pcfg.model_dir(), len(train_fs), len(set(train_fs.video.tolist())), len(val_fs),
                  len(set(val_fs.video.tolist())), num_parameters(model))

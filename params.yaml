@@ -630,6 +630,9 @@ label:
       depth_lookup: bilinear
       depth_edge_tol_m: 0.01
       dense: true
+      min_tracks: 0
+      rigid_fallback_iters: 256
+      rigid_fallback_threshold_m: 0.005
       device: auto
       batch_size: 32
   overlay:
@@ -716,6 +719,9 @@ eval_estimator:
     depth_lookup: bilinear
     depth_edge_tol_m: 0.01
     dense: true
+    min_tracks: 0
+    rigid_fallback_iters: 256
+    rigid_fallback_threshold_m: 0.005
     device: auto
     batch_size: 32
   direct:

@@ -78,6 +78,9 @@ estimator:
   depth_lookup: bilinear
   depth_edge_tol_m: 0.01
   dense: true
+  min_tracks: 0             # fewer kept tracks -> RANSAC rigid fallback (0 = off)
+  rigid_fallback_iters: 256
+  rigid_fallback_threshold_m: 0.005
   device: auto
   batch_size: 32
 direct:

@@ -93,6 +93,9 @@ labeler:
     depth_lookup: bilinear      # dz read edge-aware bilinear at the track's sub-pixel end (nearest: as direct)
     depth_edge_tol_m: 0.01
     dense: true
+    min_tracks: 0             # fewer kept tracks -> RANSAC rigid fallback (0 = off)
+    rigid_fallback_iters: 256
+    rigid_fallback_threshold_m: 0.005
     device: auto
     batch_size: 32
 overlay:

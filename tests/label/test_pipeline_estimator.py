@@ -102,3 +102,61 @@ def test_label_stage_with_the_estimator_on_a_project_format_video(ckpt, tmp_path
     assert man["labeler"] == "estimator" and man["frames"] == 4 and len(lv) == 4
     assert np.isfinite(lv.T_gt).all() and lv.valid.sum() > 0
     assert metrics["epe_vs_gt_mm"] > 0 and metrics["s_per_frame_label"] > 0
+
+
+def _spin_video_and_tracks(n_tracks: int):
+    """A fronto-parallel plane at 0.5 m turned about the optical axis and shifted in x, y (it stays at 0.5 m):
+    exact tracks of ``n_tracks`` mask pixels, the true motion."""
+    from motionfield.geometry import make_T, so3_exp, unproject
+    from motionfield.label.trackers import Tracks
+    from motionfield.video.types import Video
+
+    h, w = 48, 64
+    K = make_K(60.0, 60.0, 31.5, 23.5)
+    depth = np.full((2, h, w), 0.5, np.float32)
+    mask = np.zeros((2, h, w), bool)
+    mask[:, 14:34, 20:44] = True
+    rgb = np.random.default_rng(0).integers(0, 255, (2, h, w, 3), dtype=np.uint8)
+    M = make_T(so3_exp(np.array([0.0, 0.0, 0.06])), np.array([0.004, -0.003, 0.0]))
+    video = Video(rgb=rgb, depth=depth, K=K, fps=15.0, name="spin", masks={"object": mask})
+    vs, us = np.nonzero(mask[0])
+    pick = np.random.default_rng(1).choice(len(us), n_tracks, replace=False)
+    p0 = np.stack([us[pick], vs[pick]], 1).astype(np.float64)
+    P1 = unproject(p0, np.full(n_tracks, 0.5), K) @ M[:3, :3].T + M[:3, 3]
+    p1 = project(P1, K)
+    n = n_tracks
+    tracks = Tracks(p0.astype(np.float32), p1.astype(np.float32), np.ones(n, bool), np.zeros(n, np.float32),
+                    np.zeros(n, np.float32))
+    return video, tracks, M
+
+
+def test_few_tracks_fall_back_to_the_rigid_fit_of_the_tracks_on_the_whole_mask():
+    from motionfield.config import load
+    from motionfield.estimator.model import MotionFieldEstimator
+    from motionfield.geometry import unproject
+
+    model = MotionFieldEstimator(load(preset="smoke").estimator)  # fresh weights: its motion is not the truth
+    video, tracks, M = _spin_video_and_tracks(12)
+    mask = video.masks["object"][0]
+
+    def labeler(min_tracks):
+        return EstimatorLabeler(EstimatorLabelerConfig(resolution=32, min_tracks=min_tracks), model=model)
+
+    net = labeler(0).label(video, 0, 1, mask, tracks)
+    few = labeler(13).label(video, 0, 1, mask, tracks)  # 12 kept tracks < 13
+    assert "rigid_fallback" not in net.stats and few.stats["rigid_fallback"] == 1 and few.stats["no_motion"] == 0
+    np.testing.assert_array_equal(few.valid, net.valid)
+    np.testing.assert_array_equal(few.field[0], net.field[0])  # the network's depth is kept
+    vs, us = np.nonzero(few.valid)
+    X = unproject(np.stack([us, vs], 1).astype(np.float64), few.field[0, vs, us].astype(np.float64), video.K)
+    expect = X @ (M[:3, :3] - np.eye(3)).T + M[:3, 3]  # the true rigid motion at the labelled depth
+    np.testing.assert_allclose(few.field[1:, vs, us].T, expect, atol=2e-5)
+    assert np.abs(net.field[1:, vs, us].T - expect).max() > 1e-3  # the network alone is not it
+    assert labeler(12).label(video, 0, 1, mask, tracks).stats.get("rigid_fallback") is None  # 12 is enough
+    # below 3 tracks no fit is possible: no motion, the depth still labelled
+    video2, two, _ = _spin_video_and_tracks(2)
+    none = labeler(13).label(video2, 0, 1, mask, two)
+    assert none.stats["no_motion"] == 1 and not none.valid.any() and none.depth_valid.sum() == net.valid.sum()
+    assert (none.field[1:] == 0).all()
+    with pytest.raises(ConfigError, match="labeler.estimator.min_tracks=-1"):
+        EstimatorLabelerConfig(min_tracks=-1)

@@ -14,6 +14,13 @@ Per frame pair t -> t2 and object mask of frame t:
    pixels only, nearest crop mask pixel where none of the four neighbours is on the mask).
 
 The field is defined on the whole mask (also where the sensor has holes or no track starts).
+
+Few tracks (``min_tracks``): a crop where fewer tracks survive than that (a fast, large object LK loses, or a thin
+one) gives the network almost nothing to denoise, and it extrapolates a field from a handful of pixels (waving
+set, background-filled tracking: up to 3200 mm^2 of translation error where RANSAC on the same tracks stays
+below 1). There the labeler keeps the network's depth but labels the mask with the rigid motion RANSAC + Kabsch
+fits to the kept tracks' lifted points (``rigid_fallback_*``: the direct method's fit, made dense on the mask),
+and no motion when even that fit fails; the label's stats say which (``rigid_fallback``, ``no_motion``).
 """
 from __future__ import annotations
 
@@ -24,9 +31,10 @@ from pathlib import Path
 import numpy as np
 
 from motionfield.config import check
-from motionfield.geometry import crop_resize, crop_resize_K, sample_on_mask, square_box_around_mask
+from motionfield.geometry import (GeometryError, crop_resize, crop_resize_K, ransac_kabsch, sample_on_mask,
+                                  square_box_around_mask, unproject)
 from motionfield.label.labelers import LABELERS, Labeler, MotionFieldLabel, _check_pair, check_depth_lookup
-from motionfield.label.lifting import track_depths
+from motionfield.label.lifting import lift_tracks
 from motionfield.label.trackers import Tracks
 from motionfield.video.types import Video
 
@@ -48,6 +56,9 @@ class EstimatorLabelerConfig:
             set, tiny: translation MSE 0.604 -> 0.561 mm^2 with the same checkpoint) or ``nearest`` (as direct).
         depth_edge_tol_m: the bilinear lookup mixes only neighbours within this of the nearest pixel's depth.
         dense: ask the stage for dense tracks (every eroded-mask pixel) rather than the sparse set.
+        min_tracks: fewer kept tracks than this -> the rigid fallback (module docstring); 0 = always the network.
+        rigid_fallback_iters: RANSAC hypotheses of the fallback fit.
+        rigid_fallback_threshold_m: inlier residual of the fallback fit (metres).
         device: torch device of the model (``auto`` = cuda when available).
         batch_size: crops per forward pass in :meth:`EstimatorLabeler.label_many`.
     """
@@ -60,6 +71,9 @@ class EstimatorLabelerConfig:
     depth_lookup: str = "bilinear"
     depth_edge_tol_m: float = 0.01
     dense: bool = True
+    min_tracks: int = 0
+    rigid_fallback_iters: int = 256
+    rigid_fallback_threshold_m: float = 0.005
     device: str = "auto"
     batch_size: int = 32
 
@@ -71,6 +85,10 @@ class EstimatorLabelerConfig:
         check(0.0 <= self.crop_margin < 1.0, f"{p}.crop_margin", self.crop_margin, "must be in [0, 1)")
         check(self.min_crop_px >= 4, f"{p}.min_crop_px", self.min_crop_px, "must be >= 4")
         check_depth_lookup(self, p)
+        check(self.min_tracks >= 0, f"{p}.min_tracks", self.min_tracks, "must be >= 0 (0 = no fallback)")
+        check(self.rigid_fallback_iters >= 1, f"{p}.rigid_fallback_iters", self.rigid_fallback_iters, "must be >= 1")
+        check(self.rigid_fallback_threshold_m > 0, f"{p}.rigid_fallback_threshold_m", self.rigid_fallback_threshold_m,
+              "must be > 0 (metres)")
         check(self.device == "auto" or self.device == "cpu" or self.device.startswith("cuda"),
               f"{p}.device", self.device, "must be auto, cpu or cuda[:N]")
         check(self.batch_size >= 1, f"{p}.batch_size", self.batch_size, "must be >= 1")
@@ -183,6 +201,8 @@ class _Prepared:
     valid: np.ndarray
     mask_full: np.ndarray
     stats: dict[str, float]
+    K_full: np.ndarray | None = None
+    rigid: np.ndarray | None = None  # 4,4 fallback motion (camera frame, t -> t2); set with stats rigid_fallback
 
 
 @LABELERS.register("estimator")
@@ -215,8 +235,8 @@ class EstimatorLabeler(Labeler):
         c = self.cfg
         crop = Crop.around(mask, video.K, self.size, c.crop_margin, c.min_crop_px)
         d0, d1 = video.depth[t], video.depth[t2]
-        td = track_depths(tracks.points0, tracks.points1, tracks.valid, d0, d1, c.max_abs_dz, c.depth_lookup,
-                          c.depth_edge_tol_m)
+        td, P0, P1 = lift_tracks(tracks.points0, tracks.points1, tracks.valid, d0, d1, video.K, c.max_abs_dz,
+                                 lookup=c.depth_lookup, edge_tol_m=c.depth_edge_tol_m)
         keep = td.keep & mask[td.v0, td.u0]
         mask_c = crop.image(mask)
         uv0 = np.stack([td.u0, td.v0], 1)[keep].astype(np.float64)
@@ -230,7 +250,22 @@ class EstimatorLabeler(Labeler):
                  "mask_pixels": float(np.count_nonzero(mask)), "crop_side_px": float(crop.box[2] - crop.box[0]),
                  "crop_mask_pixels": float(np.count_nonzero(mask_c)),
                  "crop_track_pixels": float(np.count_nonzero(valid))}
-        return _Prepared(crop=crop, depth=depth_c, flow=flow, mask=mask_c, valid=valid, mask_full=mask, stats=stats)
+        rigid = None
+        if np.count_nonzero(keep) < c.min_tracks:
+            rigid = self._fallback_fit(P0[keep], P1[keep])
+            stats.update(rigid_fallback=1.0, no_motion=float(rigid is None))
+        return _Prepared(crop=crop, depth=depth_c, flow=flow, mask=mask_c, valid=valid, mask_full=mask, stats=stats,
+                         K_full=np.asarray(video.K, np.float64), rigid=rigid)
+
+    def _fallback_fit(self, P0: np.ndarray, P1: np.ndarray) -> np.ndarray | None:
+        """RANSAC + Kabsch of the kept tracks' lifted points (4,4, maps t to t2), None below 3 or when it fails."""
+        if len(P0) < 3:
+            return None
+        try:
+            return ransac_kabsch(P0, P1, iters=self.cfg.rigid_fallback_iters,
+                                 threshold=self.cfg.rigid_fallback_threshold_m, rng=0).T
+        except GeometryError:
+            return None
 
     def finish(self, p: _Prepared, f_depth: np.ndarray, f_motion: np.ndarray) -> MotionFieldLabel:
         """Map the crop's outputs back onto the full-frame mask pixels."""
@@ -246,6 +281,16 @@ class EstimatorLabeler(Labeler):
         else:  # the object is thinner than a crop pixel: nothing the model saw
             valid[:] = False
         out[:, ~valid] = 0.0
+        if p.stats.get("rigid_fallback"):
+            depth_valid = valid.copy()
+            if p.rigid is None:
+                valid[:] = False
+                out[1:] = 0.0
+            else:
+                vs, us = np.nonzero(valid)
+                X = unproject(np.stack([us, vs], 1).astype(np.float64), out[0, vs, us].astype(np.float64), p.K_full)
+                out[1:, vs, us] = (X @ (p.rigid[:3, :3] - np.eye(3)).T + p.rigid[:3, 3]).T.astype(np.float32)
+            return MotionFieldLabel(field=out, valid=valid, depth_valid=depth_valid, stats=dict(p.stats))
         return MotionFieldLabel(field=out, valid=valid, depth_valid=valid.copy(), stats=dict(p.stats))
 
     def label(self, video: Video, t: int, t2: int, mask_t: np.ndarray, tracks: Tracks | None,

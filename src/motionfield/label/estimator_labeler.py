@@ -15,12 +15,14 @@ Per frame pair t -> t2 and object mask of frame t:
 
 The field is defined on the whole mask (also where the sensor has holes or no track starts).
 
-Few tracks (``min_tracks``): a crop where fewer tracks survive than that (a fast, large object LK loses, or a thin
-one) gives the network almost nothing to denoise, and it extrapolates a field from a handful of pixels (waving
-set, background-filled tracking: up to 3200 mm^2 of translation error where RANSAC on the same tracks stays
-below 1). There the labeler keeps the network's depth but labels the mask with the rigid motion RANSAC + Kabsch
-fits to the kept tracks' lifted points (``rigid_fallback_*``: the direct method's fit, made dense on the mask),
-and no motion when even that fit fails; the label's stats say which (``rigid_fallback``, ``no_motion``).
+Few tracks (``min_tracks``, ``min_track_coverage``): a crop where fewer tracks survive than that, or where they
+cover too small a part of the mask (a fast, large object whose tracks LK loses in patches, or a thin one) gives
+the network little to denoise, and it extrapolates a field from a patch (waving set, background-filled tracking:
+over 1000 mm^2 of translation error on pairs where RANSAC on the same tracks is within 12). There the labeler
+keeps the network's depth but labels the mask with the rigid motion RANSAC + Kabsch fits to the kept tracks'
+lifted points (``rigid_fallback_*``: the direct method's fit, made dense on the mask), and no motion when fewer
+than ``rigid_fallback_min_tracks`` tracks are left or the fit fails; the label's stats say which
+(``rigid_fallback``, ``no_motion``).
 """
 from __future__ import annotations
 
@@ -56,7 +58,11 @@ class EstimatorLabelerConfig:
             set, tiny: translation MSE 0.604 -> 0.561 mm^2 with the same checkpoint) or ``nearest`` (as direct).
         depth_edge_tol_m: the bilinear lookup mixes only neighbours within this of the nearest pixel's depth.
         dense: ask the stage for dense tracks (every eroded-mask pixel) rather than the sparse set.
-        min_tracks: fewer kept tracks than this -> the rigid fallback (module docstring); 0 = always the network.
+        min_tracks: fewer kept tracks than this -> the rigid fallback (module docstring); 0 = no such floor.
+        min_track_coverage: kept tracks on less than this fraction of the crop's mask pixels -> the rigid fallback;
+            0 = no such floor.
+        rigid_fallback_min_tracks: the fallback fit needs this many kept tracks, else no motion (as
+            ``eval_estimator.fit.min_points``: a fit of fewer tracks is more often wrong than right).
         rigid_fallback_iters: RANSAC hypotheses of the fallback fit.
         rigid_fallback_threshold_m: inlier residual of the fallback fit (metres).
         device: torch device of the model (``auto`` = cuda when available).
@@ -72,6 +78,8 @@ class EstimatorLabelerConfig:
     depth_edge_tol_m: float = 0.01
     dense: bool = True
     min_tracks: int = 0
+    min_track_coverage: float = 0.0
+    rigid_fallback_min_tracks: int = 10
     rigid_fallback_iters: int = 256
     rigid_fallback_threshold_m: float = 0.005
     device: str = "auto"
@@ -86,6 +94,10 @@ class EstimatorLabelerConfig:
         check(self.min_crop_px >= 4, f"{p}.min_crop_px", self.min_crop_px, "must be >= 4")
         check_depth_lookup(self, p)
         check(self.min_tracks >= 0, f"{p}.min_tracks", self.min_tracks, "must be >= 0 (0 = no fallback)")
+        check(0.0 <= self.min_track_coverage <= 1.0, f"{p}.min_track_coverage", self.min_track_coverage,
+              "must be in [0, 1] (0 = no floor)")
+        check(self.rigid_fallback_min_tracks >= 3, f"{p}.rigid_fallback_min_tracks", self.rigid_fallback_min_tracks,
+              "must be >= 3 (a rigid fit needs 3 points)")
         check(self.rigid_fallback_iters >= 1, f"{p}.rigid_fallback_iters", self.rigid_fallback_iters, "must be >= 1")
         check(self.rigid_fallback_threshold_m > 0, f"{p}.rigid_fallback_threshold_m", self.rigid_fallback_threshold_m,
               "must be > 0 (metres)")
@@ -251,15 +263,17 @@ class EstimatorLabeler(Labeler):
                  "crop_mask_pixels": float(np.count_nonzero(mask_c)),
                  "crop_track_pixels": float(np.count_nonzero(valid))}
         rigid = None
-        if np.count_nonzero(keep) < c.min_tracks:
+        coverage = np.count_nonzero(valid) / max(np.count_nonzero(mask_c), 1)
+        if np.count_nonzero(keep) < c.min_tracks or coverage < c.min_track_coverage:
             rigid = self._fallback_fit(P0[keep], P1[keep])
             stats.update(rigid_fallback=1.0, no_motion=float(rigid is None))
         return _Prepared(crop=crop, depth=depth_c, flow=flow, mask=mask_c, valid=valid, mask_full=mask, stats=stats,
                          K_full=np.asarray(video.K, np.float64), rigid=rigid)
 
     def _fallback_fit(self, P0: np.ndarray, P1: np.ndarray) -> np.ndarray | None:
-        """RANSAC + Kabsch of the kept tracks' lifted points (4,4, maps t to t2), None below 3 or when it fails."""
-        if len(P0) < 3:
+        """RANSAC + Kabsch of the kept tracks' lifted points (4,4, maps t to t2); None with fewer than
+        ``rigid_fallback_min_tracks`` or when the fit fails."""
+        if len(P0) < self.cfg.rigid_fallback_min_tracks:
             return None
         try:
             return ransac_kabsch(P0, P1, iters=self.cfg.rigid_fallback_iters,

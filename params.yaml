@@ -457,6 +457,14 @@ estimator:
       - 0.02
       - 1.0
       min_tracks: 8
+    track_patch:
+      enabled: false
+      prob: 0.2
+      keep_frac:
+      - 0.03
+      - 0.3
+      p_half_plane: 0.5
+      min_tracks: 8
     subset_mask:
       enabled: true
       prob: 0.3

@@ -116,6 +116,13 @@ augment:
     prob: 0.5
     keep_frac: [0.02, 1.0]
     min_tracks: 8
+  # tracks that survive in one patch (background-filled tracking of fast objects; README "Few tracks")
+  track_patch:
+    enabled: false
+    prob: 0.2
+    keep_frac: [0.03, 0.3]
+    p_half_plane: 0.5
+    min_tracks: 8
   # subset masking of the object mask (paper sec. 3.2)
   subset_mask:
     enabled: true

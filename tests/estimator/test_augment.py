@@ -306,3 +306,18 @@ def test_clean_samples_keep_only_the_clean_transforms(sample):
         AugmentConfig(clean_keep=["no_such_transform"])
     with pytest.raises(ConfigError, match="clean_prob"):
         AugmentConfig(clean_prob=1.5)
+
+
+def test_track_patch_keeps_the_tracks_of_one_region(sample):
+    cfg = AugmentConfig()
+    cfg.track_patch.keep_frac = [0.2, 0.2]
+    base = A.Augmenter(cfg).state(sample)
+    n = int((base.valid & base.mask).sum())
+    vs, us = np.nonzero(base.valid & base.mask)
+    spread = np.hypot(vs - vs.mean(), us - us.mean()).mean()
+    for seed in range(4):  # both half-plane and blob modes
+        s = A.Augmenter(cfg).apply_only(sample, "track_patch", np.random.default_rng(seed))
+        assert s.valid.sum() == round(0.2 * n) and not (s.valid & ~base.valid).any()
+        kv, ku = np.nonzero(s.valid)
+        # one patch: far more compact than the whole object (a random 20% would keep its spread)
+        assert np.hypot(kv - kv.mean(), ku - ku.mean()).mean() < 0.75 * spread

@@ -397,6 +397,32 @@ class TrackDropout(AugTransform):
         s.valid.reshape(-1)[drop] = False
 
 
+def keep_region(idx: np.ndarray, keep: int, shape: tuple[int, int], p_half_plane: float, rng: np.random.Generator
+                ) -> np.ndarray:
+    """``keep`` of the flat pixel indices ``idx`` forming one region: a random half-plane (``p_half_plane``) or
+    what is left after removing an irregular blob."""
+    h, w = shape
+    if rng.random() < p_half_plane:
+        yy, xx = np.divmod(idx, w)
+        a = rng.uniform(0, 2 * np.pi)
+        return idx[np.argpartition(np.cos(a) * xx + np.sin(a) * yy, keep - 1)[:keep]]
+    removed = blob(idx, idx.size - keep, rng, smooth_field(shape, max(1.0, 0.1 * max(h, w)), rng))
+    return np.setdiff1d(idx, removed, assume_unique=True)
+
+
+@register("track_patch")
+class TrackPatch(AugTransform):
+    """Keep only the valid tracks of one region holding U[keep_frac] of them (at least min_tracks)."""
+
+    def __call__(self, s, rng):
+        idx = np.flatnonzero(s.valid & s.mask)
+        keep = max(self.cfg.min_tracks, int(round(rng.uniform(*self.cfg.keep_frac) * idx.size)))
+        if keep >= idx.size:
+            return
+        kept = keep_region(idx, keep, s.shape, self.cfg.p_half_plane, rng)
+        s.valid.reshape(-1)[np.setdiff1d(idx, kept, assume_unique=True)] = False
+
+
 @register("subset_mask")
 class SubsetMask(AugTransform):
     """Keep U[keep_frac] of the object mask: a half-plane cut (p_half_plane) or the removal of a blob."""
@@ -406,18 +432,9 @@ class SubsetMask(AugTransform):
         keep = max(s.min_mask_pixels, int(round(rng.uniform(*self.cfg.keep_frac) * idx.size)))
         if keep >= idx.size:
             return
-        h, w = s.shape
-        if rng.random() < self.cfg.p_half_plane:
-            yy, xx = np.divmod(idx, w)
-            a = rng.uniform(0, 2 * np.pi)
-            proj = np.cos(a) * xx + np.sin(a) * yy
-            kept = idx[np.argpartition(proj, keep - 1)[:keep]]
-        else:
-            removed = blob(idx, idx.size - keep, rng, smooth_field(s.shape, max(1.0, 0.1 * max(h, w)), rng))
-            kept = np.setdiff1d(idx, removed, assume_unique=True)
-        new = np.zeros(h * w, dtype=bool)
-        new[kept] = True
-        s.mask = new.reshape(h, w)
+        new = np.zeros(s.shape[0] * s.shape[1], dtype=bool)
+        new[keep_region(idx, keep, s.shape, self.cfg.p_half_plane, rng)] = True
+        s.mask = new.reshape(s.shape)
 
 
 # ------------------------------------------------------------------------------------ realistic depth sensor

@@ -126,6 +126,19 @@ class TrackDropoutConfig:
 
 
 @dataclass
+class TrackPatchConfig:
+    """Tracks that survive in a patch: keep only the valid tracks in one region (a half-plane with prob
+    ``p_half_plane``, else an irregular blob) holding U[keep_frac] of them (at least ``min_tracks``), as a
+    window tracker on background-filled frames loses a fast object's tracks in patches (README "Few tracks")."""
+
+    enabled: bool = False
+    prob: float = 0.2
+    keep_frac: list[float] = field(default_factory=lambda: [0.03, 0.3])
+    p_half_plane: float = 0.5
+    min_tracks: int = 8
+
+
+@dataclass
 class SubsetMaskConfig:
     """Keep a random subset U[keep_frac] of the object mask (half-plane cut or blob removal); inputs and the
     loss use the subset."""
@@ -265,6 +278,7 @@ class AugmentConfig:
     flow_z_mask_iter: MaskIterConfig = field(default_factory=_flow_z_mask_iter)
     flow_z_boundary: BoundaryMaskConfig = field(default_factory=BoundaryMaskConfig)
     track_dropout: TrackDropoutConfig = field(default_factory=TrackDropoutConfig)
+    track_patch: TrackPatchConfig = field(default_factory=TrackPatchConfig)
     subset_mask: SubsetMaskConfig = field(default_factory=SubsetMaskConfig)
     sensor_noise: SensorNoiseConfig = field(default_factory=SensorNoiseConfig)
     quantize: QuantizeConfig = field(default_factory=QuantizeConfig)
@@ -294,7 +308,7 @@ TRANSFORM_FIELDS: tuple[str, ...] = (
     "depth_white", "depth_correlated", "depth_boundary", "depth_mask_iter", "flow_xy_white", "flow_z_white",
     "flow_z_correlated", "flow_z_mask_iter", "flow_z_boundary", "track_dropout", "subset_mask", "sensor_noise",
     "quantize", "flying_pixels", "shadow_holes", "flow_xy_correlated", "track_outliers", "occluded_tracks",
-    "flow_xy_boundary_bias",
+    "flow_xy_boundary_bias", "track_patch",
 )
 
 _POSITIVE_PAIRS = {"log_scale", "corr_px", "width_px", "keep_frac", "sigma_ref_m", "offset_px"}

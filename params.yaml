@@ -639,7 +639,7 @@ label:
       depth_edge_tol_m: 0.01
       dense: true
       min_tracks: 0
-      min_track_coverage: 0.0
+      min_kept_fraction: 0.0
       rigid_fallback_min_tracks: 10
       rigid_fallback_iters: 256
       rigid_fallback_threshold_m: 0.005
@@ -730,7 +730,7 @@ eval_estimator:
     depth_edge_tol_m: 0.01
     dense: true
     min_tracks: 0
-    min_track_coverage: 0.0
+    min_kept_fraction: 0.0
     rigid_fallback_min_tracks: 10
     rigid_fallback_iters: 256
     rigid_fallback_threshold_m: 0.005

@@ -94,7 +94,7 @@ labeler:
     depth_edge_tol_m: 0.01
     dense: true
     min_tracks: 0                 # fewer kept tracks -> RANSAC rigid fallback (0 = off)
-    min_track_coverage: 0.0       # tracks on less of the crop mask -> the same fallback (0 = off)
+    min_kept_fraction: 0.0        # fewer of the tracked points kept -> the same fallback (0 = off)
     rigid_fallback_min_tracks: 10  # fewer -> no motion
     rigid_fallback_iters: 256
     rigid_fallback_threshold_m: 0.005

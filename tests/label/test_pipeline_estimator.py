@@ -1,6 +1,8 @@
 """The ``estimator`` labeler: crop geometry, rasterisation into the crop, mapping back, and the label stage with it."""
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -153,13 +155,16 @@ def test_few_tracks_fall_back_to_the_rigid_fit_of_the_tracks_on_the_whole_mask()
     np.testing.assert_allclose(few.field[1:, vs, us].T, expect, atol=2e-5)
     assert np.abs(net.field[1:, vs, us].T - expect).max() > 1e-3  # the network alone is not it
     assert labeler(12).label(video, 0, 1, mask, tracks).stats.get("rigid_fallback") is None  # 12 is enough
-    # 12 tracks on 480 mask pixels: 2.5% coverage of the crop's mask
-    cover = EstimatorLabeler(EstimatorLabelerConfig(resolution=32, min_track_coverage=0.1), model=model)
-    lab = cover.label(video, 0, 1, mask, tracks)
-    assert lab.stats["rigid_fallback"] == 1
+    # 12 of 48 tracked points survive: 25%
+    tracks48 = dataclasses.replace(tracks, **{k: np.concatenate([getattr(tracks, k)] * 4) for k in
+                                              ("points0", "points1", "valid", "fb_error", "patch_error")})
+    tracks48.valid[12:] = False
+    cover = EstimatorLabeler(EstimatorLabelerConfig(resolution=32, min_kept_fraction=0.3), model=model)
+    lab = cover.label(video, 0, 1, mask, tracks48)
+    assert lab.stats["rigid_fallback"] == 1 and lab.stats["tracks_kept"] == 12
     np.testing.assert_allclose(lab.field, few.field)
-    cover.cfg.min_track_coverage = 0.02
-    assert "rigid_fallback" not in cover.label(video, 0, 1, mask, tracks).stats
+    cover.cfg.min_kept_fraction = 0.25
+    assert "rigid_fallback" not in cover.label(video, 0, 1, mask, tracks48).stats
     # below rigid_fallback_min_tracks (10) no fit is trusted: no motion, the depth still labelled
     video2, nine, _ = _spin_video_and_tracks(9)
     none = labeler(13).label(video2, 0, 1, mask, nine)
@@ -167,7 +172,7 @@ def test_few_tracks_fall_back_to_the_rigid_fit_of_the_tracks_on_the_whole_mask()
     assert (none.field[1:] == 0).all()
     with pytest.raises(ConfigError, match="labeler.estimator.min_tracks=-1"):
         EstimatorLabelerConfig(min_tracks=-1)
-    with pytest.raises(ConfigError, match="labeler.estimator.min_track_coverage=1.5"):
-        EstimatorLabelerConfig(min_track_coverage=1.5)
+    with pytest.raises(ConfigError, match="labeler.estimator.min_kept_fraction=1.5"):
+        EstimatorLabelerConfig(min_kept_fraction=1.5)
     with pytest.raises(ConfigError, match="labeler.estimator.rigid_fallback_min_tracks=2"):
         EstimatorLabelerConfig(rigid_fallback_min_tracks=2)

@@ -15,9 +15,9 @@ Per frame pair t -> t2 and object mask of frame t:
 
 The field is defined on the whole mask (also where the sensor has holes or no track starts).
 
-Few tracks (``min_tracks``, ``min_track_coverage``): a crop where fewer tracks survive than that, or where they
-cover too small a part of the mask (a fast, large object whose tracks LK loses in patches, or a thin one) gives
-the network little to denoise, and it extrapolates a field from a patch (waving set, background-filled tracking:
+Few tracks (``min_tracks``, ``min_kept_fraction``): a crop where fewer tracks survive than that, or too small a
+fraction of the tracked points (a fast, large object whose tracks LK loses in patches) gives the network little
+to denoise, and it extrapolates a field from a patch (waving set, background-filled tracking:
 over 1000 mm^2 of translation error on pairs where RANSAC on the same tracks is within 12). There the labeler
 keeps the network's depth but labels the mask with the rigid motion RANSAC + Kabsch fits to the kept tracks'
 lifted points (``rigid_fallback_*``: the direct method's fit, made dense on the mask), and no motion when fewer
@@ -59,8 +59,9 @@ class EstimatorLabelerConfig:
         depth_edge_tol_m: the bilinear lookup mixes only neighbours within this of the nearest pixel's depth.
         dense: ask the stage for dense tracks (every eroded-mask pixel) rather than the sparse set.
         min_tracks: fewer kept tracks than this -> the rigid fallback (module docstring); 0 = no such floor.
-        min_track_coverage: kept tracks on less than this fraction of the crop's mask pixels -> the rigid fallback;
-            0 = no such floor.
+        min_kept_fraction: fewer kept tracks than this fraction of the tracked points -> the rigid fallback; 0 = no
+            such floor. (A fraction of the tracked points, not of the mask: the dense sampling skips the outline,
+            all of a thin object's mask, and small crops are upsampled.)
         rigid_fallback_min_tracks: the fallback fit needs this many kept tracks, else no motion (as
             ``eval_estimator.fit.min_points``: a fit of fewer tracks is more often wrong than right).
         rigid_fallback_iters: RANSAC hypotheses of the fallback fit.
@@ -78,7 +79,7 @@ class EstimatorLabelerConfig:
     depth_edge_tol_m: float = 0.01
     dense: bool = True
     min_tracks: int = 0
-    min_track_coverage: float = 0.0
+    min_kept_fraction: float = 0.0
     rigid_fallback_min_tracks: int = 10
     rigid_fallback_iters: int = 256
     rigid_fallback_threshold_m: float = 0.005
@@ -94,7 +95,7 @@ class EstimatorLabelerConfig:
         check(self.min_crop_px >= 4, f"{p}.min_crop_px", self.min_crop_px, "must be >= 4")
         check_depth_lookup(self, p)
         check(self.min_tracks >= 0, f"{p}.min_tracks", self.min_tracks, "must be >= 0 (0 = no fallback)")
-        check(0.0 <= self.min_track_coverage <= 1.0, f"{p}.min_track_coverage", self.min_track_coverage,
+        check(0.0 <= self.min_kept_fraction <= 1.0, f"{p}.min_kept_fraction", self.min_kept_fraction,
               "must be in [0, 1] (0 = no floor)")
         check(self.rigid_fallback_min_tracks >= 3, f"{p}.rigid_fallback_min_tracks", self.rigid_fallback_min_tracks,
               "must be >= 3 (a rigid fit needs 3 points)")
@@ -263,8 +264,8 @@ class EstimatorLabeler(Labeler):
                  "crop_mask_pixels": float(np.count_nonzero(mask_c)),
                  "crop_track_pixels": float(np.count_nonzero(valid))}
         rigid = None
-        coverage = np.count_nonzero(valid) / max(np.count_nonzero(mask_c), 1)
-        if np.count_nonzero(keep) < c.min_tracks or coverage < c.min_track_coverage:
+        kept = np.count_nonzero(keep)
+        if kept < c.min_tracks or kept < c.min_kept_fraction * len(tracks):
             rigid = self._fallback_fit(P0[keep], P1[keep])
             stats.update(rigid_fallback=1.0, no_motion=float(rigid is None))
         return _Prepared(crop=crop, depth=depth_c, flow=flow, mask=mask_c, valid=valid, mask_full=mask, stats=stats,

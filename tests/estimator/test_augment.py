@@ -311,13 +311,21 @@ def test_clean_samples_keep_only_the_clean_transforms(sample):
 def test_track_patch_keeps_the_tracks_of_one_region(sample):
     cfg = AugmentConfig()
     cfg.track_patch.keep_frac = [0.2, 0.2]
+    from scipy import ndimage
+
     base = A.Augmenter(cfg).state(sample)
     n = int((base.valid & base.mask).sum())
-    vs, us = np.nonzero(base.valid & base.mask)
-    spread = np.hypot(vs - vs.mean(), us - us.mean()).mean()
-    for seed in range(4):  # both half-plane and blob modes
-        s = A.Augmenter(cfg).apply_only(sample, "track_patch", np.random.default_rng(seed))
-        assert s.valid.sum() == round(0.2 * n) and not (s.valid & ~base.valid).any()
-        kv, ku = np.nonzero(s.valid)
-        # one patch: far more compact than the whole object (a random 20% would keep its spread)
-        assert np.hypot(kv - kv.mean(), ku - ku.mean()).mean() < 0.75 * spread
+
+    def largest_part(valid):  # share of the kept tracks in the largest 8-connected region
+        lab, _ = ndimage.label(valid, structure=np.ones((3, 3)))
+        return np.bincount(lab.ravel())[1:].max() / valid.sum()
+
+    rnd = np.zeros(base.valid.size, bool)
+    rnd[np.random.default_rng(0).choice(np.flatnonzero(base.valid & base.mask), round(0.2 * n), replace=False)] = True
+    assert largest_part(rnd.reshape(base.valid.shape)) < 0.5  # a random 20% is scattered
+    for p_half_plane in (0.0, 1.0):  # blob, half-plane
+        cfg.track_patch.p_half_plane = p_half_plane
+        for seed in range(10):
+            s = A.Augmenter(cfg).apply_only(sample, "track_patch", np.random.default_rng(seed))
+            assert s.valid.sum() == round(0.2 * n) and not (s.valid & ~base.valid).any()
+            assert largest_part(s.valid) > 0.7, (p_half_plane, seed)  # one patch

@@ -146,15 +146,16 @@ def test_few_tracks_fall_back_to_the_rigid_fit_of_the_tracks_on_the_whole_mask()
 
     net = labeler(0).label(video, 0, 1, mask, tracks)
     few = labeler(13).label(video, 0, 1, mask, tracks)  # 12 kept tracks < 13
-    assert "rigid_fallback" not in net.stats and few.stats["rigid_fallback"] == 1 and few.stats["no_motion"] == 0
+    assert net.stats["rigid_fallback"] == 0 and few.stats["rigid_fallback"] == 1 and few.stats["no_motion"] == 0
     np.testing.assert_array_equal(few.valid, net.valid)
-    np.testing.assert_array_equal(few.field[0], net.field[0])  # the network's depth is kept
+    np.testing.assert_array_equal(few.field[0], net.field[0])  # the network's depth is kept ...
+    assert np.abs(few.field[0][few.valid] - 0.5).max() > 2e-3   # ... and differs from the sensor's
     vs, us = np.nonzero(few.valid)
     X = unproject(np.stack([us, vs], 1).astype(np.float64), few.field[0, vs, us].astype(np.float64), video.K)
     expect = X @ (M[:3, :3] - np.eye(3)).T + M[:3, 3]  # the true rigid motion at the labelled depth
     np.testing.assert_allclose(few.field[1:, vs, us].T, expect, atol=2e-5)
     assert np.abs(net.field[1:, vs, us].T - expect).max() > 1e-3  # the network alone is not it
-    assert labeler(12).label(video, 0, 1, mask, tracks).stats.get("rigid_fallback") is None  # 12 is enough
+    assert labeler(12).label(video, 0, 1, mask, tracks).stats["rigid_fallback"] == 0  # 12 is enough
     # 12 of 48 tracked points survive: 25%
     tracks48 = dataclasses.replace(tracks, **{k: np.concatenate([getattr(tracks, k)] * 4) for k in
                                               ("points0", "points1", "valid", "fb_error", "patch_error")})
@@ -164,7 +165,7 @@ def test_few_tracks_fall_back_to_the_rigid_fit_of_the_tracks_on_the_whole_mask()
     assert lab.stats["rigid_fallback"] == 1 and lab.stats["tracks_kept"] == 12
     np.testing.assert_allclose(lab.field, few.field)
     cover.cfg.min_kept_fraction = 0.25
-    assert "rigid_fallback" not in cover.label(video, 0, 1, mask, tracks48).stats
+    assert cover.label(video, 0, 1, mask, tracks48).stats["rigid_fallback"] == 0
     # below rigid_fallback_min_tracks (10) no fit is trusted: no motion, the depth still labelled
     video2, nine, _ = _spin_video_and_tracks(9)
     none = labeler(13).label(video2, 0, 1, mask, nine)

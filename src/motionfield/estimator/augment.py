@@ -397,17 +397,19 @@ class TrackDropout(AugTransform):
         s.valid.reshape(-1)[drop] = False
 
 
-def keep_region(idx: np.ndarray, keep: int, shape: tuple[int, int], p_half_plane: float, rng: np.random.Generator
-                ) -> np.ndarray:
-    """``keep`` of the flat pixel indices ``idx`` forming one region: a random half-plane (``p_half_plane``) or
-    what is left after removing an irregular blob."""
+def keep_region(idx: np.ndarray, keep: int, shape: tuple[int, int], p_half_plane: float, rng: np.random.Generator,
+                keep_blob: bool = False) -> np.ndarray:
+    """``keep`` of the flat pixel indices ``idx``: a random half-plane (``p_half_plane``), else an irregular blob
+    (``keep_blob``) or what is left after removing one (the same draws either way)."""
     h, w = shape
     if rng.random() < p_half_plane:
         yy, xx = np.divmod(idx, w)
         a = rng.uniform(0, 2 * np.pi)
         return idx[np.argpartition(np.cos(a) * xx + np.sin(a) * yy, keep - 1)[:keep]]
-    removed = blob(idx, idx.size - keep, rng, smooth_field(shape, max(1.0, 0.1 * max(h, w)), rng))
-    return np.setdiff1d(idx, removed, assume_unique=True)
+    rough = smooth_field(shape, max(1.0, 0.1 * max(h, w)), rng)
+    if keep_blob:
+        return blob(idx, keep, rng, rough)
+    return np.setdiff1d(idx, blob(idx, idx.size - keep, rng, rough), assume_unique=True)
 
 
 @register("track_patch")
@@ -419,7 +421,7 @@ class TrackPatch(AugTransform):
         keep = max(self.cfg.min_tracks, int(round(rng.uniform(*self.cfg.keep_frac) * idx.size)))
         if keep >= idx.size:
             return
-        kept = keep_region(idx, keep, s.shape, self.cfg.p_half_plane, rng)
+        kept = keep_region(idx, keep, s.shape, self.cfg.p_half_plane, rng, keep_blob=True)
         s.valid.reshape(-1)[np.setdiff1d(idx, kept, assume_unique=True)] = False
 
 

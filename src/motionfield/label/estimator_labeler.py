@@ -63,7 +63,8 @@ class EstimatorLabelerConfig:
             such floor. (A fraction of the tracked points, not of the mask: the dense sampling skips the outline,
             all of a thin object's mask, and small crops are upsampled.)
         rigid_fallback_min_tracks: the fallback fit needs this many kept tracks, else no motion (as
-            ``eval_estimator.fit.min_points``: a fit of fewer tracks is more often wrong than right).
+            ``eval_estimator.fit.min_points``: a fit of fewer tracks is more often wrong than right). With
+            ``min_tracks`` at or below it, frames with fewer than ``min_tracks`` tracks get no motion label.
         rigid_fallback_iters: RANSAC hypotheses of the fallback fit.
         rigid_fallback_threshold_m: inlier residual of the fallback fit (metres).
         device: torch device of the model (``auto`` = cuda when available).
@@ -263,11 +264,11 @@ class EstimatorLabeler(Labeler):
                  "mask_pixels": float(np.count_nonzero(mask)), "crop_side_px": float(crop.box[2] - crop.box[0]),
                  "crop_mask_pixels": float(np.count_nonzero(mask_c)),
                  "crop_track_pixels": float(np.count_nonzero(valid))}
-        rigid = None
         kept = np.count_nonzero(keep)
-        if kept < c.min_tracks or kept < c.min_kept_fraction * len(tracks):
+        rigid, fallback = None, bool(kept < c.min_tracks or kept < c.min_kept_fraction * len(tracks))
+        if fallback:
             rigid = self._fallback_fit(P0[keep], P1[keep])
-            stats.update(rigid_fallback=1.0, no_motion=float(rigid is None))
+        stats.update(rigid_fallback=float(fallback), no_motion=float(fallback and rigid is None))
         return _Prepared(crop=crop, depth=depth_c, flow=flow, mask=mask_c, valid=valid, mask_full=mask, stats=stats,
                          K_full=np.asarray(video.K, np.float64), rigid=rigid)
 

@@ -9,6 +9,7 @@ from motionfield.geometry import (
     kabsch,
     random_se3,
     ransac_kabsch,
+    ransac_kabsch_or_none,
     rotation_angle,
     transform_points,
 )
@@ -206,3 +207,14 @@ def test_sample_triplets_distinct_and_uniform():
         assert np.all(s[:, 0] < s[:, 1]) and np.all(s[:, 1] < s[:, 2])
     _, counts = np.unique(np.sort(_sample_triplets(rng, 4, 40000), axis=1), axis=0, return_counts=True)
     assert len(counts) == 4 and np.all(np.abs(counts / 10000 - 1) < 0.05)
+
+
+def test_ransac_kabsch_or_none_answers_none_for_too_few_or_degenerate_points():
+    rng = np.random.default_rng(0)
+    P = _object_cloud(rng, 12)
+    T = random_se3(rng, 0.3, 0.05)
+    Q = transform_points(T, P)
+    np.testing.assert_allclose(ransac_kabsch_or_none(P, Q, min_points=10, iters=32, threshold=0.005, rng=0), T,
+                               atol=1e-9)
+    assert ransac_kabsch_or_none(P[:9], Q[:9], min_points=10, iters=32, threshold=0.005) is None
+    assert ransac_kabsch_or_none(np.ones((12, 3)), np.ones((12, 3)), min_points=3, iters=32, threshold=0.005) is None

@@ -26,8 +26,8 @@ from typing import Any, Callable, Sequence
 import numpy as np
 
 from motionfield.evaluation.estimator_config import EvalEstimatorConfig, FitConfig, WavingEvalConfig
-from motionfield.geometry import (GeometryError, conjugate, invert, pixel_grid, project, ransac_kabsch,
-                                  rotation_error_fro, so3_log, unproject)
+from motionfield.geometry import (conjugate, invert, pixel_grid, project, ransac_kabsch_or_none, rotation_error_fro,
+                                  so3_log, unproject)
 from motionfield.label.estimator_labeler import EstimatorLabeler
 from motionfield.label.labelers import (DirectConfig, DirectLabeler, Labeler, MotionFieldLabel, OracleLabeler,
                                        gt_object_motion)
@@ -198,12 +198,7 @@ def frame_pose(video: Video, frame: str, obj: str, t: int) -> np.ndarray:
 
 def fit_points(P0: np.ndarray, P1: np.ndarray, fc: FitConfig, seed: int) -> np.ndarray | None:
     """Rigid motion (4,4) mapping ``P0`` (N,3) to ``P1`` by RANSAC + Kabsch; None if too few points."""
-    if len(P0) < fc.min_points:
-        return None
-    try:
-        return ransac_kabsch(P0, P1, iters=fc.iters, threshold=fc.threshold_m, rng=seed).T
-    except GeometryError:
-        return None
+    return ransac_kabsch_or_none(P0, P1, min_points=fc.min_points, iters=fc.iters, threshold=fc.threshold_m, rng=seed)
 
 
 def fit_motion(label: MotionFieldLabel, K: np.ndarray, fc: FitConfig, seed: int) -> np.ndarray | None:

@@ -24,7 +24,7 @@ from motionfield.geometry.camera import (
     unproject,
 )
 from motionfield.geometry.errors import GeometryError
-from motionfield.geometry.fit import FitResult, kabsch, ransac_kabsch
+from motionfield.geometry.fit import FitResult, kabsch, ransac_kabsch, ransac_kabsch_or_none
 from motionfield.geometry.se3 import (
     compose,
     conjugate,
@@ -49,7 +49,7 @@ __all__ = [
     "square_box_around_mask",
     "unproject",
     "GeometryError",
-    "FitResult", "kabsch", "ransac_kabsch",
+    "FitResult", "kabsch", "ransac_kabsch", "ransac_kabsch_or_none",
     "compose", "conjugate", "hat", "invert", "make_T", "random_rotation_vector", "random_se3", "rotation_angle",
     "rotation_error_fro", "so3_exp", "so3_log", "transform_points", "twist_exp", "twist_log", "vee",
 ]

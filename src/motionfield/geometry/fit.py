@@ -350,3 +350,14 @@ def ransac_kabsch(P, Q, *, iters: int = 64, threshold: float = 0.005, rng=None, 
         )
     rmse = float(np.sqrt((r2 @ inliers) / n_in))
     return FitResult(T=pairs.to_input_frame(R, t), inliers=inliers, n_inliers=n_in, rmse=rmse)
+
+
+def ransac_kabsch_or_none(P, Q, *, min_points: int, iters: int, threshold: float, rng=None) -> np.ndarray | None:
+    """The (4, 4) motion of :func:`ransac_kabsch`, or None with fewer than ``min_points`` correspondences or
+    when the fit fails (degenerate points): for callers where "no rigid motion" is an answer, not an error."""
+    if len(P) < min_points:
+        return None
+    try:
+        return ransac_kabsch(P, Q, iters=iters, threshold=threshold, rng=rng).T
+    except GeometryError:
+        return None

@@ -33,8 +33,8 @@ from pathlib import Path
 import numpy as np
 
 from motionfield.config import check
-from motionfield.geometry import (GeometryError, crop_resize, crop_resize_K, ransac_kabsch, sample_on_mask,
-                                  square_box_around_mask, unproject)
+from motionfield.geometry import (crop_resize, crop_resize_K, ransac_kabsch_or_none, sample_on_mask,
+                                  square_box_around_mask, transform_points, unproject)
 from motionfield.label.labelers import LABELERS, Labeler, MotionFieldLabel, _check_pair, check_depth_lookup
 from motionfield.label.lifting import lift_tracks
 from motionfield.label.trackers import Tracks
@@ -215,8 +215,8 @@ class _Prepared:
     valid: np.ndarray
     mask_full: np.ndarray
     stats: dict[str, float]
-    K_full: np.ndarray | None = None
-    rigid: np.ndarray | None = None  # 4,4 fallback motion (camera frame, t -> t2); set with stats rigid_fallback
+    K: np.ndarray  # 3,3 intrinsics of the full frame
+    rigid: np.ndarray | None  # 4,4 fallback motion (camera frame, t -> t2) when stats rigid_fallback, else None
 
 
 @LABELERS.register("estimator")
@@ -267,21 +267,11 @@ class EstimatorLabeler(Labeler):
         kept = np.count_nonzero(keep)
         rigid, fallback = None, bool(kept < c.min_tracks or kept < c.min_kept_fraction * len(tracks))
         if fallback:
-            rigid = self._fallback_fit(P0[keep], P1[keep])
+            rigid = ransac_kabsch_or_none(P0[keep], P1[keep], min_points=c.rigid_fallback_min_tracks,
+                                          iters=c.rigid_fallback_iters, threshold=c.rigid_fallback_threshold_m, rng=0)
         stats.update(rigid_fallback=float(fallback), no_motion=float(fallback and rigid is None))
         return _Prepared(crop=crop, depth=depth_c, flow=flow, mask=mask_c, valid=valid, mask_full=mask, stats=stats,
-                         K_full=np.asarray(video.K, np.float64), rigid=rigid)
-
-    def _fallback_fit(self, P0: np.ndarray, P1: np.ndarray) -> np.ndarray | None:
-        """RANSAC + Kabsch of the kept tracks' lifted points (4,4, maps t to t2); None with fewer than
-        ``rigid_fallback_min_tracks`` or when the fit fails."""
-        if len(P0) < self.cfg.rigid_fallback_min_tracks:
-            return None
-        try:
-            return ransac_kabsch(P0, P1, iters=self.cfg.rigid_fallback_iters,
-                                 threshold=self.cfg.rigid_fallback_threshold_m, rng=0).T
-        except GeometryError:
-            return None
+                         K=np.asarray(video.K, np.float64), rigid=rigid)
 
     def finish(self, p: _Prepared, f_depth: np.ndarray, f_motion: np.ndarray) -> MotionFieldLabel:
         """Map the crop's outputs back onto the full-frame mask pixels."""
@@ -297,17 +287,16 @@ class EstimatorLabeler(Labeler):
         else:  # the object is thinner than a crop pixel: nothing the model saw
             valid[:] = False
         out[:, ~valid] = 0.0
-        if p.stats.get("rigid_fallback"):
-            depth_valid = valid.copy()
+        depth_valid = valid.copy()
+        if p.stats["rigid_fallback"]:  # the rigid motion of the tracks at the network's depth, or none
             if p.rigid is None:
                 valid[:] = False
                 out[1:] = 0.0
             else:
                 vs, us = np.nonzero(valid)
-                X = unproject(np.stack([us, vs], 1).astype(np.float64), out[0, vs, us].astype(np.float64), p.K_full)
-                out[1:, vs, us] = (X @ (p.rigid[:3, :3] - np.eye(3)).T + p.rigid[:3, 3]).T.astype(np.float32)
-            return MotionFieldLabel(field=out, valid=valid, depth_valid=depth_valid, stats=dict(p.stats))
-        return MotionFieldLabel(field=out, valid=valid, depth_valid=valid.copy(), stats=dict(p.stats))
+                X = unproject(np.stack([us, vs], 1).astype(np.float64), out[0, vs, us].astype(np.float64), p.K)
+                out[1:, vs, us] = (transform_points(p.rigid, X) - X).T.astype(np.float32)
+        return MotionFieldLabel(field=out, valid=valid, depth_valid=depth_valid, stats=dict(p.stats))
 
     def label(self, video: Video, t: int, t2: int, mask_t: np.ndarray, tracks: Tracks | None,
               obj: str | None = None) -> MotionFieldLabel:

@@ -72,9 +72,7 @@ def test_compare_labels_finds_the_gain_and_sign(frames2):
     assert back["translation_gain"] == pytest.approx(-1.0, abs=0.01)
     assert back["yaw_err_deg"] == pytest.approx(2 * same["yaw_reference_deg"], rel=0.01)
     keep = frames.video != 1                                      # the other set lacks one video
-    part = compare_labels(frames, dataclasses.replace(
-        frames, **{k: getattr(frames, k)[keep] for k in ("rgb", "depth", "mask_object", "mask_target", "field",
-                                                         "valid", "K", "up", "box", "video", "frame")}))
+    part = compare_labels(frames, frames.subset(keep))
     assert part["frames_common"] == keep.sum() < len(frames) and part["frames_other"] == keep.sum()
     tw = frame_twists(frames)                                     # what the other leaves out: video 1's frames
     speed = np.linalg.norm(tw["translation_mm"], axis=1)
@@ -90,6 +88,26 @@ def test_compare_labels_finds_the_gain_and_sign(frames2):
         compare_labels(frames, other)
 
 
+def test_compare_labels_on_given_frames(frames2):
+    """``frames=`` restricts the comparison to those reference frames: with a label set that halves the turn on
+    video 1 only, the gain is 0.5 on video 1's frames and 1 on the rest; nothing outside counts as missing."""
+    fs = frames2
+    half = fs.field.copy()
+    on1 = fs.video == 1
+    half[on1, 1:] *= 0.5
+    other = dataclasses.replace(fs, field=half)
+    keys = [(fs.names[v], int(f)) for v, f in zip(fs.video, fs.frame)]
+    whole = compare_labels(fs, other)
+    inside = compare_labels(fs, other, {k for k, o in zip(keys, on1) if o})
+    outside = compare_labels(fs, other, {k for k, o in zip(keys, on1) if not o})
+    assert inside["frames_reference"] == on1.sum() and outside["frames_reference"] == (~on1).sum()
+    assert inside["yaw_gain"] == pytest.approx(0.5, abs=0.02) and outside["yaw_gain"] == pytest.approx(1.0)
+    assert 0.55 < whole["yaw_gain"] < 0.95
+    assert inside["missing_frames"] == outside["missing_frames"] == 0
+    with pytest.raises(ValueError, match="no reference frame"):
+        compare_labels(fs, other, {("nope", 0)})
+
+
 def test_labels_command(tmp_path, capsys):
     ref = fake.write_dataset(tmp_path / "a", labeler="oracle", videos=2, frames=6)
     other = fake.write_dataset(tmp_path / "b", labeler="estimator", videos=2, frames=6)
@@ -98,6 +116,13 @@ def test_labels_command(tmp_path, capsys):
     figures = json.loads(out.read_text())
     assert figures["yaw_gain"] == pytest.approx(1.0) and figures["frames_common"] == 12 == figures["frames_other"]
     assert "\nyaw_gain: 1\n" in capsys.readouterr().out
+    short = fake.write_dataset(tmp_path / "c", labeler="direct", videos=1, frames=6)   # labels one video of two
+    within, without = tmp_path / "within.json", tmp_path / "without.json"
+    assert main(["labels", str(ref), str(other), "--within", str(short), "policy.horizon=2", "--json", str(within)]) == 0
+    assert main(["labels", str(ref), str(other), "--without", str(short), "policy.horizon=2", "--json",
+                 str(without)]) == 0
+    fw, fo = json.loads(within.read_text()), json.loads(without.read_text())
+    assert fw["frames_reference"] == fo["frames_reference"] == 6 and fw["frames_common"] == 6
     capsys.readouterr()
     for bad, says in ((["labels", str(ref), str(tmp_path / "missing")], "missing"),
                       (["labels", str(ref), str(other), "policy.no_such_key=1"], "no_such_key"),

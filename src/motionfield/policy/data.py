@@ -11,6 +11,8 @@ uninterrupted one would have seen.
 """
 from __future__ import annotations
 
+import dataclasses
+
 import functools
 from dataclasses import asdict, dataclass
 from typing import Any, Callable, Sequence
@@ -188,6 +190,11 @@ class FrameSet:
     @property
     def hw(self) -> tuple[int, int]:
         return tuple(self.depth.shape[1:])
+
+    def subset(self, keep: np.ndarray) -> "FrameSet":
+        """The frames where ``keep`` (N bool, or indices) holds; the same videos (``names``)."""
+        per_frame = {f.name: getattr(self, f.name)[keep] for f in dataclasses.fields(self) if f.name != "names"}
+        return dataclasses.replace(self, **per_frame)
 
 
 _EMPTY_DTYPES = {"rgb": np.uint8, "depth": np.float32, "field": np.float32, "K": np.float64, "up": np.float64,

@@ -73,9 +73,11 @@ def _gain(ref: np.ndarray, other: np.ndarray) -> float:
     return float(np.sum(ref * other) / den) if den > 0 else float("nan")
 
 
-def compare_labels(ref: FrameSet, other: FrameSet) -> dict[str, float]:
+def compare_labels(ref: FrameSet, other: FrameSet, frames: set[tuple[str, int]] | None = None) -> dict[str, float]:
     """The rigid motion of ``other``'s labels against ``ref``'s (e.g. the simulator's) on the frames both label
-    (matched by video name and frame; both built with the same policy config).
+    (matched by video name and frame; both built with the same policy config). ``frames`` (optional, keys
+    ``(video name, frame)``): only these reference frames count, e.g. those a third label set also labels, so that
+    several label sets are compared on the same frames (CLI ``--within`` / ``--without``).
 
     Keys: ``frames_reference`` / ``frames_other`` / ``frames_common``; on the reference's turning frames (|yaw|
     > :data:`YAWING_DEG`): ``turning_frames``, ``yaw_gain`` (least squares), ``yaw_sign_agreement``; on every common
@@ -89,6 +91,10 @@ def compare_labels(ref: FrameSet, other: FrameSet) -> dict[str, float]:
     ``yaw_missing_deg`` (mean |yaw|; NaN without missing frames): a label set that drops the fast frames teaches a
     policy to move slowly.
     """
+    if frames is not None:
+        ref = ref.subset(np.asarray([k in frames for k in _frame_keys(ref)], bool))
+        if not len(ref):
+            raise ValueError("no reference frame is in the frames asked for (--within / --without)")
     tr, to = frame_twists(ref), frame_twists(other)
     kr, ko = _frame_keys(ref), _frame_keys(other)
     io = {k: i for i, k in enumerate(ko)}
@@ -186,6 +192,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     lab = sub.add_parser("labels", help="a label set's rigid motion against a reference label set's")
     lab.add_argument("reference", help="labels folder, e.g. data/labels/rotate/oracle")
     lab.add_argument("other", help="labels folder of the same demos, e.g. data/labels/rotate/estimator")
+    lab.add_argument("--within", action="append", default=[], metavar="FOLDER",
+                     help="only the frames this label set also labels (repeatable): compare several label sets on "
+                          "the same frames")
+    lab.add_argument("--without", action="append", default=[], metavar="FOLDER",
+                     help="only the frames this label set does not label (repeatable), e.g. the fast frames the "
+                          "direct method loses")
     lab.add_argument("overrides", nargs="*", help="config overrides of the policy's view / horizon "
                                                   "(e.g. policy.horizon=1)")
     pol = sub.add_parser("policy", help="a trained policy's fit on its own train / val split")
@@ -194,7 +206,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     pol.add_argument("--train-frames", type=int, default=600, help="evenly spaced training frames (default 600)")
     for sp in (lab, pol):
         sp.add_argument("--json", help="also write the figures to this JSON file")
-    args = p.parse_args(argv)
+    args, extra = p.parse_known_args(argv)
+    if args.cmd == "labels":  # overrides may also follow --within / --without
+        args.overrides += [x for x in extra if "=" in x and not x.startswith("-")]
+        extra = [x for x in extra if x not in args.overrides]
+    if extra:
+        p.error(f"unrecognized arguments: {' '.join(extra)}")
     try:
         figures = _labels(args) if args.cmd == "labels" else policy_fit(args.checkpoint, args.labels,
                                                                        args.train_frames)
@@ -216,15 +233,23 @@ def _labels(args: argparse.Namespace) -> dict[str, float]:
     from motionfield.policy.data import build_frameset
 
     pcfg = load(args.overrides).policy.effective()
+    folders = [args.reference, args.other, *args.within, *args.without]
     sets, strides = [], []
-    for folder in (args.reference, args.other):
+    for folder in folders:
         manifest, videos = open_labels(Path(folder))
         strides.append(int(manifest.get("stride", 1)))
         sets.append(build_frameset(videos, pcfg, strides[-1]))
-    if strides[0] != strides[1]:
-        raise ValueError(f"{args.other}: labels of stride {strides[1]}, the reference's are {strides[0]} "
-                         "(the horizons would differ)")
-    return compare_labels(*sets)
+        if strides[-1] != strides[0]:
+            raise ValueError(f"{folder}: labels of stride {strides[-1]}, the reference's are {strides[0]} "
+                             "(the horizons would differ)")
+    frames = None
+    if args.within or args.without:
+        frames = set(_frame_keys(sets[0]))
+        for fs in sets[2:2 + len(args.within)]:
+            frames &= set(_frame_keys(fs))
+        for fs in sets[2 + len(args.within):]:
+            frames -= set(_frame_keys(fs))
+    return compare_labels(sets[0], sets[1], frames)
 
 
 if __name__ == "__main__":

@@ -7,7 +7,9 @@ questions come up when a policy does not do a task, and each has a command:
   demos? Per frame, the Kabsch fit to the labeled pixels (:func:`frame_twists`): the turn about the world's
   vertical (yaw), the tilt (the rotation about the horizontal axes), the centroid's translation;
   :func:`compare_labels` gives the yaw gain and sign agreement on the reference's turning frames and the errors
-  of every part.
+  of every part. Label sets that label different frames (the direct method drops fast ones, the estimator's
+  rigid fallback those with few tracks) must be compared on the same frames: ``--within F`` keeps the frames
+  label set ``F`` also labels, ``--without F`` those it does not.
 - ``policy``: does a trained policy turn the object as its labels do, on the frames it was trained on and on its
   held-out ones? :func:`policy_fit` reruns the training's validation (``policy.train.validate``) on its own
   train / val split (rebuilt from the labels it was trained on, checked against the checkpoint).

@@ -12,7 +12,6 @@ uninterrupted one would have seen.
 from __future__ import annotations
 
 import dataclasses
-
 import functools
 from dataclasses import asdict, dataclass
 from typing import Any, Callable, Sequence

@@ -236,14 +236,15 @@ def _labels(args: argparse.Namespace) -> dict[str, float]:
 
     pcfg = load(args.overrides).policy.effective()
     folders = [args.reference, args.other, *args.within, *args.without]
-    sets, strides = [], []
+    sets, stride0 = [], None
     for folder in folders:
         manifest, videos = open_labels(Path(folder))
-        strides.append(int(manifest.get("stride", 1)))
-        sets.append(build_frameset(videos, pcfg, strides[-1]))
-        if strides[-1] != strides[0]:
-            raise ValueError(f"{folder}: labels of stride {strides[-1]}, the reference's are {strides[0]} "
+        stride = int(manifest.get("stride", 1))
+        stride0 = stride if stride0 is None else stride0
+        if stride != stride0:  # checked before the frames are built
+            raise ValueError(f"{folder}: labels of stride {stride}, the reference's are {stride0} "
                              "(the horizons would differ)")
+        sets.append(build_frameset(videos, pcfg, stride))
     frames = None
     if args.within or args.without:
         frames = set(_frame_keys(sets[0]))

@@ -284,7 +284,7 @@ demos:
   rgb_codec: mp4
   log_videos: 1
 waving:
-  num_videos: 8
+  num_videos: 32
   duration_s: 3.0
   shapes:
   - box
@@ -701,6 +701,8 @@ eval_estimator:
       dense: true
     decomposition: true
     fast_deg_per_s: 60.0
+    trim_fraction: 0.01
+    bootstrap: 2000
   robustness:
     std_mm:
     - 0.0

@@ -50,6 +50,8 @@ waving:
     dense: true
   decomposition: true       # + both methods with exact 2D tracks / in the object frame (waving.decomposition)
   fast_deg_per_s: 60.0      # by_speed: pairs rotating faster than this are the "fast" ones
+  trim_fraction: 0.01       # translation_mse_trimmed: the mean without each method's worst 1% of pairs
+  bootstrap: 2000           # video resamples behind translation_mse_reduction_ci95 (0 = off)
 robustness:
   std_mm:
   - 0.0

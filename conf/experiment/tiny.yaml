@@ -56,8 +56,8 @@ sim:                      # = conf/sim/default.yaml: 160x120 at 15 fps; demos ~3
     speed: 1.25
 demos:                    # = conf/demos/default.yaml: 12 human demos per task
   num_demos: {rotate: 12, track: 12, push: 12, wrench: 12, insert: 12}
-waving:                   # = conf/waving/default.yaml: 8 videos of 3 s
-  num_videos: 8
+waving:                   # = conf/waving/default.yaml: 32 videos of 3 s (1440 frame pairs)
+  num_videos: 32
   duration_s: 3.0
 policy:                   # = conf/policy/default.yaml: 48x64 crop view, 8-base 5-level U-Net, 600 steps of 8,
   view: crop

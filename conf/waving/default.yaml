@@ -1,6 +1,6 @@
 # Stage record_waving (src/motionfield/sim/config.py: WavingConfig): the robot gripper waves random objects in
 # front of the camera (paper sec. 5.1). mesh_dirs: folders of unseen shapes, e.g. [data/meshes/ycb].
-num_videos: 8
+num_videos: 32
 duration_s: 3.0
 shapes: [box, cylinder, capsule, ellipsoid, sphere, composite]
 mesh_dirs: []

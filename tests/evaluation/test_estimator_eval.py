@@ -90,6 +90,8 @@ def test_summaries_reductions_and_noise():
     s = summarize(rec)
     assert s["translation_mse"] == pytest.approx(4.0) and s["translation_mse_median"] == 3.0
     assert s["per_object"]["a"]["rotation_fro"] == pytest.approx(0.2) and s["per_object"]["b"]["pairs"] == 1
+    assert s["translation_mse_trimmed"] == pytest.approx(4.0)                 # 1% of 3 pairs: none left out
+    assert summarize(rec, trim_fraction=0.34)["translation_mse_trimmed"] == pytest.approx(2.0)   # the 8 is out
     assert reduction(1.0, 4.0) == 0.75
     v = plate_video(num_frames=2)
     n = noisy_video(v, 0.005, np.random.default_rng(0))
@@ -121,6 +123,9 @@ def test_eval_estimator_stage_writes_metrics_plots_and_ablation(tmp_path):
     assert w["translation_mse_reduction"] == pytest.approx(
         1 - w["estimator"]["translation_mse"] / w["direct"]["translation_mse"])
     assert metrics["waving.translation_mse_reduction"] == pytest.approx(w["translation_mse_reduction"])
+    ci = w["translation_mse_reduction_ci95"]                                 # two videos: an interval exists
+    assert ci["lo"] <= ci["hi"] and metrics["waving.translation_mse_reduction_ci95.lo"] == pytest.approx(ci["lo"])
+    assert "translation_mse_trimmed_reduction" in w
     assert w["common"]["direct"]["pairs"] <= 8 and "translation_mse_reduction" in w["common"]
     for part in ("exact_tracks", "object_frame", "exact_tracks_object_frame"):
         d = w["decomposition"][part]

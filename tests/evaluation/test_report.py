@@ -8,7 +8,7 @@ from motionfield.evaluation.closed_loop import EpisodeResult
 from motionfield.evaluation.config import MethodConfig
 from motionfield.evaluation.pipeline import summarise
 from motionfield.evaluation.report import MetricsFileError, run
-from motionfield.evaluation.stats import wilson_interval
+from motionfield.evaluation.stats import reduction_interval, wilson_interval
 from motionfield.io import save_json
 from motionfield.stage import run_stage
 
@@ -54,7 +54,8 @@ def _write_synthetic(root):
             save_json(root / "metrics" / "eval" / task / f"{m}.json", s)
     save_json(root / "metrics" / "estimator.json", {"waving": {
         "direct": {"translation_mse": 4e-5, "rotation_fro": 0.08},
-        "estimator": {"translation_mse": 1.5e-5, "rotation_fro": 0.05}, "translation_mse_reduction": 0.625},
+        "estimator": {"translation_mse": 1.5e-5, "rotation_fro": 0.05}, "translation_mse_reduction": 0.625,
+        "translation_mse_reduction_ci95": {"lo": 0.41, "hi": 0.73}},
         "synthetic": {"estimator": {"motion_epe_mm": 1.2}}})
 
 
@@ -84,7 +85,7 @@ def test_report_renders_tables_plots_and_dvc_metrics(tmp_path):
     assert "**80%** [38%, 96%] (4/5)" in md            # rotate / ours with its Wilson interval
     assert "**mean over tasks**" in md
     assert "| label of no_mask_aug | **30%**" in md       # Table 2 row, pooled over wrench + insert
-    assert "Translation MSE reduction vs direct: **62%**" in md
+    assert "Translation MSE reduction vs direct: **62%**, 95% interval 41% to 73% over the videos" in md
     # where the episodes end: rotate / direct has 1 success of 5, so the median yaw error is a failure's
     row = next(r for r in md.splitlines() if r.startswith("| rotate | label of direct | yaw_err_deg"))
     assert float(row.split("yaw_err_deg ")[1].split(" ")[0]) >= 40
@@ -112,3 +113,19 @@ def test_report_copies_estimator_plots_handles_absent_metrics_and_rejects_bad_fi
     bad.write_text("{not json")
     with pytest.raises(MetricsFileError, match="broken.json"):
         run_stage("report", run, preset="smoke", root=tmp_path)
+
+
+def test_reduction_interval_resamples_whole_videos():
+    rng = np.random.default_rng(0)
+    groups = np.repeat([f"v{i}" for i in range(20)], 30)
+    direct = rng.gamma(1.0, 0.6, groups.size)
+    est = 0.7 * direct                                                       # 30% lower on every pair
+    lo, hi = reduction_interval(est, direct, groups, 500, seed=0)
+    assert lo == pytest.approx(0.3) and hi == pytest.approx(0.3)            # a ratio every resample keeps
+    video_gain = np.repeat(rng.uniform(0.2, 1.4, 20), 30)                   # the gain varies by video only
+    lo, hi = reduction_interval(video_gain * direct, direct, groups, 500, seed=0)
+    point = 1 - (video_gain * direct).sum() / direct.sum()
+    assert lo < point < hi and hi - lo > 0.1
+    assert np.isnan(reduction_interval(est[:30], direct[:30], groups[:30], 500, seed=0)).all()   # one video
+    with pytest.raises(ValueError, match="one length"):
+        reduction_interval(est, direct[:-1], groups, 10, seed=0)

@@ -78,6 +78,11 @@ class WavingEvalConfig:
             gripper), each alone and together (``waving.decomposition``; needs videos with clean depth).
         fast_deg_per_s: pairs whose true rotation is faster than this are the "fast" ones of
             ``waving.<method>.by_speed`` (and of the decomposition), the others "slow".
+        trim_fraction: ``translation_mse_trimmed`` leaves out this fraction of each method's worst pairs (the
+            mean is carried by a few pairs where the tracker failed).
+        bootstrap: resamples of the videos (with replacement, seeded) behind the 95% interval of the
+            translation-MSE reduction, ``waving.translation_mse_reduction_ci95.{lo,hi}`` (0 = off). Videos, not
+            pairs, are resampled: the pairs of one video share its object and motion.
     """
 
     enabled: bool = True
@@ -92,9 +97,13 @@ class WavingEvalConfig:
     sampling: SamplingConfig = field(default_factory=lambda: SamplingConfig(dense=True))
     decomposition: bool = True
     fast_deg_per_s: float = 60.0
+    trim_fraction: float = 0.01
+    bootstrap: int = 2000
 
     def __post_init__(self) -> None:
         p = "eval_estimator.waving"
+        check(0 <= self.trim_fraction < 0.5, f"{p}.trim_fraction", self.trim_fraction, "must be in [0, 0.5)")
+        check(self.bootstrap >= 0, f"{p}.bootstrap", self.bootstrap, "must be >= 0 (0 = no interval)")
         check(self.fast_deg_per_s > 0, f"{p}.fast_deg_per_s", self.fast_deg_per_s, "must be > 0 (deg/s)")
         check(self.stride >= 1, f"{p}.stride", self.stride, "must be >= 1")
         check(self.frame_step >= 1, f"{p}.frame_step", self.frame_step, "must be >= 1")

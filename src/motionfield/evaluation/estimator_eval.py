@@ -26,6 +26,7 @@ from typing import Any, Callable, Sequence
 import numpy as np
 
 from motionfield.evaluation.estimator_config import EvalEstimatorConfig, FitConfig, WavingEvalConfig
+from motionfield.evaluation.stats import reduction_interval
 from motionfield.geometry import (conjugate, invert, pixel_grid, project, ransac_kabsch_or_none, rotation_error_fro,
                                   so3_log, unproject)
 from motionfield.label.estimator_labeler import EstimatorLabeler
@@ -334,13 +335,17 @@ def lookup_floor(waving: list[WavingVideo], wc: WavingEvalConfig, fc: FitConfig,
     return out
 
 
-def summarize(records: list[dict[str, Any]], fast_deg_per_s: float | None = None) -> dict[str, Any]:
+def summarize(records: list[dict[str, Any]], fast_deg_per_s: float | None = None,
+              trim_fraction: float = 0.01) -> dict[str, Any]:
     """Mean / median translation MSE (mm^2) and rotation error over pairs, overall and per object; the rotation
-    gain when the records carry rotation vectors, and ``by_speed`` (:func:`by_speed`) given ``fast_deg_per_s``."""
+    gain when the records carry rotation vectors, and ``by_speed`` (:func:`by_speed`) given ``fast_deg_per_s``.
+    ``translation_mse_trimmed``: the mean without the worst ``trim_fraction`` of the pairs."""
     def stats(rs: list[dict[str, Any]]) -> dict[str, float]:
         t = np.array([r["trans_sq_mm2"] for r in rs])
         r_ = np.array([r["rot_fro"] for r in rs])
+        kept = np.sort(t)[:max(1, len(t) - int(trim_fraction * len(t)))]
         out = {"translation_mse": float(t.mean()), "translation_mse_median": float(np.median(t)),
+               "translation_mse_trimmed": float(kept.mean()),
                "translation_rmse_mm": float(np.sqrt(t.mean())), "rotation_fro": float(r_.mean()),
                "rotation_fro_median": float(np.median(r_)), "pairs": float(len(rs)),
                "fit_failures": float(sum(not x["fit_ok"] for x in rs)),
@@ -504,10 +509,16 @@ def run(cfg: Any, ctx: Any) -> dict[str, float]:
             records[name], k = waving_records(lab, waving, ec.waving, ec.fit, seed, keep_labels=fig_video,
                                               extra_frames=(ec.waving.object,) if decompose else ())
             kept[name] = k.get(fig_video, [])
-            result["waving"][name] = summarize(records[name], ec.waving.fast_deg_per_s)
+            result["waving"][name] = summarize(records[name], ec.waving.fast_deg_per_s, ec.waving.trim_fraction)
         w = result["waving"]
         w["common"] = common_pairs(records)
         w["translation_mse_reduction"] = reduction(w["estimator"]["translation_mse"], w["direct"]["translation_mse"])
+        lo, hi = reduction_interval([r["trans_sq_mm2"] for r in records["estimator"]],
+                                    [r["trans_sq_mm2"] for r in records["direct"]],
+                                    [r["video"] for r in records["direct"]], ec.waving.bootstrap, seed)
+        w["translation_mse_reduction_ci95"] = {"lo": lo, "hi": hi}
+        w["translation_mse_trimmed_reduction"] = reduction(w["estimator"]["translation_mse_trimmed"],
+                                                           w["direct"]["translation_mse_trimmed"])
         w["translation_mse_median_reduction"] = reduction(w["estimator"]["translation_mse_median"],
                                                           w["direct"]["translation_mse_median"])
         w["rotation_fro_reduction"] = reduction(w["estimator"]["rotation_fro"], w["direct"]["rotation_fro"])

@@ -202,6 +202,8 @@ def estimator_section(est: dict[str, Any] | None, path: str) -> list[str]:
             for label, k, red in (("translation MSE (mm²), mean", "translation_mse", "translation_mse_reduction"),
                                   ("translation MSE (mm²), median", "translation_mse_median",
                                    "translation_mse_median_reduction"),
+                                  ("translation MSE (mm²), mean without the worst 1% of pairs",
+                                   "translation_mse_trimmed", "translation_mse_trimmed_reduction"),
                                   ("rotation ‖R − R_gt‖_F, mean", "rotation_fro", "rotation_fro_reduction"),
                                   ("rotation ‖R − R_gt‖_F, median", "rotation_fro_median", None))
             if flat.get(f"waving.direct.{k}") is not None or flat.get(f"waving.estimator.{k}") is not None]
@@ -209,7 +211,10 @@ def estimator_section(est: dict[str, Any] | None, path: str) -> list[str]:
         lines += _table(["waving set (gripper frame)", "direct", "estimator (ours)", "reduction"], rows)
         red = flat.get("waving.translation_mse_reduction")
         if red is not None:
-            lines += ["", f"Translation MSE reduction vs direct: **{_pct(red)}** (paper claim: > 50%)."]
+            lo, hi = (flat.get(f"waving.translation_mse_reduction_ci95.{b}") for b in ("lo", "hi"))
+            ci = (f", 95% interval {_pct(lo)} to {_pct(hi)} over the videos"
+                  if lo is not None and hi is not None and np.isfinite([lo, hi]).all() else "")
+            lines += ["", f"Translation MSE reduction vs direct: **{_pct(red)}**{ci} (paper claim: > 50%)."]
         lines.append("")
     syn = sorted({k.split(".", 2)[2] for k in flat if k.startswith(("synthetic.direct.", "synthetic.estimator."))
                   and k.count(".") == 2})

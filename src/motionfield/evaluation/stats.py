@@ -3,6 +3,9 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
+
+import numpy as np
 
 EVAL_FORMAT_VERSION = 1
 
@@ -32,3 +35,31 @@ def _z(confidence: float) -> float:
     from statistics import NormalDist
 
     return float(NormalDist().inv_cdf(0.5 + confidence / 2.0))
+
+
+def reduction_interval(est: Sequence[float], direct: Sequence[float], groups: Sequence[str], resamples: int,
+                       seed: int, confidence: float = 0.95) -> tuple[float, float]:
+    """Percentile bootstrap interval (low, high) of ``1 - mean(est) / mean(direct)`` over paired errors.
+
+    ``est[i]`` and ``direct[i]`` are the two methods' errors on the same item, ``groups[i]`` the cluster it
+    belongs to (a video): whole clusters are resampled with replacement (``scipy.stats.bootstrap``, paired), since
+    the items of one cluster are not independent. NaNs with fewer than two clusters.
+    """
+    from scipy.stats import bootstrap
+
+    e, d, g = np.asarray(est, np.float64), np.asarray(direct, np.float64), np.asarray(groups)
+    if not (e.shape == d.shape == g.shape) or e.ndim != 1:
+        raise ValueError(f"reduction_interval: est, direct and groups must be 1-D of one length, got "
+                         f"{e.shape}, {d.shape}, {g.shape}")
+    names, idx = np.unique(g, return_inverse=True)
+    if len(names) < 2 or resamples < 1:
+        return float("nan"), float("nan")
+    e_sum = np.bincount(idx, weights=e, minlength=len(names))  # the same items per cluster for both methods,
+    d_sum = np.bincount(idx, weights=d, minlength=len(names))  # so a ratio of sums is the ratio of means
+
+    def stat(a: np.ndarray, b: np.ndarray, axis: int = -1) -> np.ndarray:
+        return 1.0 - a.sum(axis=axis) / b.sum(axis=axis)
+
+    res = bootstrap((e_sum, d_sum), stat, paired=True, vectorized=True, n_resamples=int(resamples),
+                    confidence_level=confidence, method="percentile", random_state=np.random.default_rng(seed))
+    return float(res.confidence_interval.low), float(res.confidence_interval.high)

@@ -317,7 +317,7 @@ class WavingConfig:
         log_videos: number of videos logged to MLflow.
     """
 
-    num_videos: int = 8
+    num_videos: int = 32
     duration_s: float = 3.0
     shapes: list[str] = field(default_factory=lambda: ["box", "cylinder", "capsule", "ellipsoid", "sphere",
                                                        "composite"])

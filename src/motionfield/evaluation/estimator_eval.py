@@ -513,6 +513,8 @@ def run(cfg: Any, ctx: Any) -> dict[str, float]:
         w = result["waving"]
         w["common"] = common_pairs(records)
         w["translation_mse_reduction"] = reduction(w["estimator"]["translation_mse"], w["direct"]["translation_mse"])
+        if [(r["video"], r["t"]) for r in records["estimator"]] != [(r["video"], r["t"]) for r in records["direct"]]:
+            raise AssertionError("eval_estimator: the methods' waving records are not on the same pairs")
         lo, hi = reduction_interval([r["trans_sq_mm2"] for r in records["estimator"]],
                                     [r["trans_sq_mm2"] for r in records["direct"]],
                                     [r["video"] for r in records["direct"]], ec.waving.bootstrap, seed)

@@ -84,6 +84,15 @@ def test_exact_tracks_end_where_the_simulator_moves_each_start_point():
         exact_tracks(WavingPair(0, 0, 2, m, tracks, None), v.K)
 
 
+@pytest.mark.parametrize("key, value", [("trim_fraction", 0.5), ("trim_fraction", -0.1), ("bootstrap", -1)])
+def test_waving_config_rejects_bad_trim_and_bootstrap(key, value):
+    from motionfield.config import ConfigError
+    from motionfield.evaluation.estimator_config import WavingEvalConfig
+
+    with pytest.raises(ConfigError, match=f"eval_estimator.waving.{key}"):
+        WavingEvalConfig(**{key: value})
+
+
 def test_summaries_reductions_and_noise():
     rec = [{"object": o, "trans_sq_mm2": t, "rot_fro": r, "fit_ok": True, "points": 10}
            for o, t, r in (("a", 1.0, 0.1), ("a", 3.0, 0.3), ("b", 8.0, 0.2))]
@@ -125,7 +134,7 @@ def test_eval_estimator_stage_writes_metrics_plots_and_ablation(tmp_path):
     assert metrics["waving.translation_mse_reduction"] == pytest.approx(w["translation_mse_reduction"])
     ci = w["translation_mse_reduction_ci95"]                                 # two videos: an interval exists
     assert ci["lo"] <= ci["hi"] and metrics["waving.translation_mse_reduction_ci95.lo"] == pytest.approx(ci["lo"])
-    assert "translation_mse_trimmed_reduction" in w
+    assert "translation_mse_trimmed_reduction" in w and w["trim_fraction"] == 0.01
     assert w["common"]["direct"]["pairs"] <= 8 and "translation_mse_reduction" in w["common"]
     for part in ("exact_tracks", "object_frame", "exact_tracks_object_frame"):
         d = w["decomposition"][part]

@@ -390,12 +390,14 @@ def by_speed(records: list[dict[str, Any]], fast_deg_per_s: float) -> dict[str, 
     return out
 
 
-def common_pairs(records: dict[str, list[dict[str, Any]]]) -> dict[str, Any]:
+def common_pairs(records: dict[str, list[dict[str, Any]]], trim_fraction: float = 0.01) -> dict[str, Any]:
     """Both methods on the pairs where every method's fit succeeded (failures excluded instead of counted as
     "no motion"), with the reductions on that set."""
     ok = [all(rs[i]["fit_ok"] for rs in records.values()) for i in range(len(records["direct"]))]
-    out: dict[str, Any] = {m: {k: v for k, v in summarize([r for r, o in zip(rs, ok) if o]).items()
-                               if k != "per_object"} for m, rs in records.items()}
+    out: dict[str, Any] = {}
+    for m, rs in records.items():
+        s_ = summarize([r for r, o in zip(rs, ok) if o], trim_fraction=trim_fraction)
+        out[m] = {k: v for k, v in s_.items() if k != "per_object"}
     out["translation_mse_reduction"] = reduction(out["estimator"]["translation_mse"], out["direct"]["translation_mse"])
     out["rotation_fro_reduction"] = reduction(out["estimator"]["rotation_fro"], out["direct"]["rotation_fro"])
     return out
@@ -511,16 +513,17 @@ def run(cfg: Any, ctx: Any) -> dict[str, float]:
             kept[name] = k.get(fig_video, [])
             result["waving"][name] = summarize(records[name], ec.waving.fast_deg_per_s, ec.waving.trim_fraction)
         w = result["waving"]
-        w["common"] = common_pairs(records)
-        w["translation_mse_reduction"] = reduction(w["estimator"]["translation_mse"], w["direct"]["translation_mse"])
         if [(r["video"], r["t"]) for r in records["estimator"]] != [(r["video"], r["t"]) for r in records["direct"]]:
             raise AssertionError("eval_estimator: the methods' waving records are not on the same pairs")
+        w["common"] = common_pairs(records, ec.waving.trim_fraction)
+        w["translation_mse_reduction"] = reduction(w["estimator"]["translation_mse"], w["direct"]["translation_mse"])
         lo, hi = reduction_interval([r["trans_sq_mm2"] for r in records["estimator"]],
                                     [r["trans_sq_mm2"] for r in records["direct"]],
                                     [r["video"] for r in records["direct"]], ec.waving.bootstrap, seed)
         w["translation_mse_reduction_ci95"] = {"lo": lo, "hi": hi}
         w["translation_mse_trimmed_reduction"] = reduction(w["estimator"]["translation_mse_trimmed"],
                                                            w["direct"]["translation_mse_trimmed"])
+        w["trim_fraction"] = float(ec.waving.trim_fraction)
         w["translation_mse_median_reduction"] = reduction(w["estimator"]["translation_mse_median"],
                                                           w["direct"]["translation_mse_median"])
         w["rotation_fro_reduction"] = reduction(w["estimator"]["rotation_fro"], w["direct"]["rotation_fro"])

@@ -197,12 +197,13 @@ def estimator_section(est: dict[str, Any] | None, path: str) -> list[str]:
         return [f"_No estimator evaluation (`{path}` absent)._"]
     flat = _flatten(est)
     lines: list[str] = []
+    trim = flat.get("waving.trim_fraction", 0.01)
     rows = [[label, _num(flat.get(f"waving.direct.{k}"), "{:.3g}"), _num(flat.get(f"waving.estimator.{k}"), "{:.3g}"),
              _pct(flat.get(f"waving.{red}")) if red else "–"]
             for label, k, red in (("translation MSE (mm²), mean", "translation_mse", "translation_mse_reduction"),
                                   ("translation MSE (mm²), median", "translation_mse_median",
                                    "translation_mse_median_reduction"),
-                                  ("translation MSE (mm²), mean without the worst 1% of pairs",
+                                  (f"translation MSE (mm²), mean without each method's worst {100 * trim:.3g}%",
                                    "translation_mse_trimmed", "translation_mse_trimmed_reduction"),
                                   ("rotation ‖R − R_gt‖_F, mean", "rotation_fro", "rotation_fro_reduction"),
                                   ("rotation ‖R − R_gt‖_F, median", "rotation_fro_median", None))

@@ -9,8 +9,8 @@ import pytest
 
 from motionfield import geometry as G
 from motionfield.evaluation.estimator_config import FitConfig
-from motionfield.evaluation.estimator_eval import WavingPair, direct_lift, exact_tracks, fit_motion, noisy_video, \
-    pair_errors, reduction, run, summarize
+from motionfield.evaluation.estimator_eval import WavingPair, common_pairs, direct_lift, exact_tracks, fit_motion, \
+    noisy_video, pair_errors, reduction, run, summarize
 from motionfield.label.trackers import Tracks
 from motionfield.label.labelers import OracleLabeler, gt_object_motion
 from motionfield.simgen.shards import open_split
@@ -102,6 +102,10 @@ def test_summaries_reductions_and_noise():
     assert s["translation_mse_trimmed"] == pytest.approx(4.0)                 # 1% of 3 pairs: none left out
     assert summarize(rec, trim_fraction=0.34)["translation_mse_trimmed"] == pytest.approx(2.0)   # the 8 is out
     assert reduction(1.0, 4.0) == 0.75
+    paired = [{**x, "video": "w", "t": i} for i, x in enumerate(rec)]
+    assert common_pairs({"direct": paired, "estimator": paired}, 0.01)["translation_mse_reduction"] == 0.0
+    with pytest.raises(AssertionError, match="same pairs"):                   # the paired statistics need order
+        common_pairs({"direct": paired, "estimator": paired[::-1]}, 0.01)
     v = plate_video(num_frames=2)
     n = noisy_video(v, 0.005, np.random.default_rng(0))
     holes = v.depth == 0

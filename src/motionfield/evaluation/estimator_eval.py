@@ -390,9 +390,13 @@ def by_speed(records: list[dict[str, Any]], fast_deg_per_s: float) -> dict[str, 
     return out
 
 
-def common_pairs(records: dict[str, list[dict[str, Any]]], trim_fraction: float = 0.01) -> dict[str, Any]:
+def common_pairs(records: dict[str, list[dict[str, Any]]], trim_fraction: float) -> dict[str, Any]:
     """Both methods on the pairs where every method's fit succeeded (failures excluded instead of counted as
-    "no motion"), with the reductions on that set."""
+    "no motion"), with the reductions on that set. The methods' records must be on the same pairs, in order
+    (checked: the stage's paired statistics rely on it)."""
+    keys = {m: [(r["video"], r["t"]) for r in rs] for m, rs in records.items()}
+    if any(k != keys["direct"] for k in keys.values()):
+        raise AssertionError("eval_estimator: the methods' waving records are not on the same pairs")
     ok = [all(rs[i]["fit_ok"] for rs in records.values()) for i in range(len(records["direct"]))]
     out: dict[str, Any] = {}
     for m, rs in records.items():
@@ -513,9 +517,7 @@ def run(cfg: Any, ctx: Any) -> dict[str, float]:
             kept[name] = k.get(fig_video, [])
             result["waving"][name] = summarize(records[name], ec.waving.fast_deg_per_s, ec.waving.trim_fraction)
         w = result["waving"]
-        if [(r["video"], r["t"]) for r in records["estimator"]] != [(r["video"], r["t"]) for r in records["direct"]]:
-            raise AssertionError("eval_estimator: the methods' waving records are not on the same pairs")
-        w["common"] = common_pairs(records, ec.waving.trim_fraction)
+        w["common"] = common_pairs(records, ec.waving.trim_fraction)  # checks the records are paired
         w["translation_mse_reduction"] = reduction(w["estimator"]["translation_mse"], w["direct"]["translation_mse"])
         lo, hi = reduction_interval([r["trans_sq_mm2"] for r in records["estimator"]],
                                     [r["trans_sq_mm2"] for r in records["direct"]],

@@ -364,9 +364,10 @@ estimator:
     native_focal_px: 560.0
     min_mask_pixels: 16
     max_abs_dz: 0.1
-    clean_prob: 0.0
+    clean_prob: 0.25
     clean_keep:
     - quantize
+    - sensor_noise
     depth_white:
       enabled: true
       prob: 0.4

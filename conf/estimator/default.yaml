@@ -46,8 +46,9 @@ augment:
   native_focal_px: 560.0
   min_mask_pixels: 16
   max_abs_dz: 0.1
-  clean_prob: 0.0             # fraction of samples with only the clean_keep transforms (a good sensor + tracker)
-  clean_keep: [quantize]
+  clean_prob: 0.25            # fraction of samples with only the clean_keep transforms (a good sensor + tracker);
+                              # 0.25 cut the waving error with exact tracks from 0.130 to 0.096 mm² (README)
+  clean_keep: [quantize, sensor_noise]
   # Table 3: depth white noise, sigma = LogU[0.01, 1] x 0.2 mm
   depth_white:
     enabled: true

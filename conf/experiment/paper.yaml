@@ -58,6 +58,7 @@ estimator:                # appendix A: 48 base channels, AdamW lr 5e-5, weight 
     checkpoint_every_steps: 2000
     log_every_steps: 50
   augment:                # Table 3 as written: mask iterations on every sample, wrong depth in frame 0 only
+    clean_prob: 0.0       # every sample noised (tiny: a quarter clean, so the residual leaves good input alone)
     depth_mask_iter:
       prob: 1.0
       p_persistent: 0.0

@@ -283,8 +283,9 @@ def test_clean_samples_keep_only_the_clean_transforms(sample):
     d = o["depth"][o["depth"] > 0]
     np.testing.assert_allclose(d * 1000.0, np.round(d * 1000.0), atol=1e-3)   # 1 mm steps, nothing else
     np.testing.assert_array_equal(o["flow"][:2], clean["flow"][:2])
-    # off (the default): the noise stream is the one before clean samples existed (no extra draw: the transform
-    # order is the first thing drawn)
+    # off: the noise stream is the one before clean samples existed (no extra draw: the transform order is the
+    # first thing drawn)
+    off = dataclasses.replace(AugmentConfig(), clean_prob=0.0)
     calls = []
 
     class Recorder:
@@ -295,10 +296,10 @@ def test_clean_samples_keep_only_the_clean_transforms(sample):
             calls.append(name)
             return getattr(self.rng, name)
 
-    _aug()(sample, Recorder(np.random.default_rng(7)))
+    A.Augmenter(off)(sample, Recorder(np.random.default_rng(7)))
     assert calls[0] == "permutation", calls[:3]
-    a = _aug()(sample, np.random.default_rng(7)).observation()
-    b = A.Augmenter(dataclasses.replace(AugmentConfig(), clean_keep=["depth_white"]))(
+    a = A.Augmenter(off)(sample, np.random.default_rng(7)).observation()
+    b = A.Augmenter(dataclasses.replace(off, clean_keep=["depth_white"]))(
         sample, np.random.default_rng(7)).observation()
     for k in a:
         np.testing.assert_array_equal(a[k], b[k])

@@ -180,3 +180,19 @@ def test_rotation_gain_and_speed_split_of_pair_records():
     assert sp["slow"]["pairs"] == 1 and sp["slow"]["rotation_gain"] == pytest.approx(1.0)
     assert sp["fast"]["translation_mse"] == 3.0 and sp["fast"]["rotation_gain"] == pytest.approx(0.5)
     assert np.isnan(rotation_gain([rec(0.0, [0, 0, 0], [0, 0, 0], 0.0)]))
+
+
+def test_synthetic_test_noises_every_sample_whatever_the_training_clean_fraction():
+    import dataclasses
+
+    from motionfield.config import load
+    from motionfield.evaluation.estimator_eval import synthetic_test_set
+    from tests.estimator.fake import fake_samples
+
+    cfg = load(preset="smoke").estimator
+    all_clean = dataclasses.replace(cfg, augment=dataclasses.replace(cfg.augment, clean_prob=1.0, clean_keep=[]))
+    source = fake_samples(4, seed=2)
+    a, b = synthetic_test_set(source, all_clean, 0), synthetic_test_set(source, cfg, 0)
+    for i in range(len(source)):
+        np.testing.assert_array_equal(a[i]["depth"], b[i]["depth"])         # the same noise as clean_prob 0
+        assert np.abs(a[i]["depth"] - a[i]["gt_depth"])[a[i]["mask"]].max() > 1e-4    # and noise it is

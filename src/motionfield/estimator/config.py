@@ -264,8 +264,8 @@ class AugmentConfig:
     """
 
     native_focal_px: float = 560.0
-    clean_prob: float = 0.0
-    clean_keep: list[str] = field(default_factory=lambda: ["quantize"])
+    clean_prob: float = 0.25
+    clean_keep: list[str] = field(default_factory=lambda: ["quantize", "sensor_noise"])
     min_mask_pixels: int = 16
     max_abs_dz: float = 0.1
     depth_white: WhiteNoiseConfig = field(default_factory=WhiteNoiseConfig)

@@ -76,13 +76,21 @@ def direct_lift(depth: np.ndarray, flow: np.ndarray, valid: np.ndarray, K: np.nd
 
 
 # ---------------------------------------------------------------------------------------- synthetic split
+def synthetic_test_set(source: Sequence[dict], cfg: Any, seed: int) -> Any:
+    """The synthetic test samples with fresh noise from the estimator config ``cfg``'s noise model
+    (``EstimatorDataset`` stream ``test``), every sample noised: the clean fraction a checkpoint was trained with
+    (``augment.clean_prob``) is a training choice, so it does not change the test."""
+    from motionfield.estimator.data import EstimatorDataset
+
+    full_noise = dataclasses.replace(cfg, augment=dataclasses.replace(cfg.augment, clean_prob=0.0))
+    return EstimatorDataset(source, full_noise, seed, stream="test", fixed_epoch=0)
+
+
 def synthetic_eval(model: Any, source: Sequence[dict], seed: int, batch_size: int, max_abs_dz: float,
                    progress: Callable = lambda it, **kw: it) -> dict[str, dict[str, float]]:
     """Depth / motion errors (mm) of the estimator and the direct method on ``source`` samples with fresh noise
-    drawn from the estimator's own noise model (``EstimatorDataset`` stream ``test``)."""
-    from motionfield.estimator.data import EstimatorDataset
-
-    ds = EstimatorDataset(source, model.cfg, seed, stream="test", fixed_epoch=0)
+    drawn from the estimator's own noise model, every sample noised (:func:`synthetic_test_set`)."""
+    ds = synthetic_test_set(source, model.cfg, seed)
     acc = {k: [] for k in ("est_depth", "est_motion", "dir_depth", "dir_motion", "est_on_dir_motion")}
     cover = {"mask": 0, "dir_depth": 0, "dir_motion": 0}
     for s in progress(range(0, len(ds), batch_size), desc="synthetic", total=-(-len(ds) // batch_size)):

@@ -288,3 +288,22 @@ def test_turn_oversample_repeats_the_frames_that_turn(videos):
     np.testing.assert_array_equal(x.field.numpy(), fs.field[epoch[8:12]])
     with pytest.raises(ValueError, match="turn_oversample"):
         replace(CFG.train, turn_oversample=0)
+
+
+def test_labels_open_lazily_and_frame_one_video_at_a_time(tmp_path, monkeypatch):
+    from motionfield.label import dataset as D
+
+    folder = fake.write_dataset(tmp_path, videos=3, frames=6)
+    reads = []
+    real = D.read_video_labels
+    monkeypatch.setattr(D, "read_video_labels", lambda p: reads.append(p) or real(p))
+    man, videos = D.open_labels(folder)
+    assert videos.names == man["videos"] and len(videos) == 3 and reads == []   # nothing read to open or split
+    fs = build_frameset(videos, CFG)
+    assert len(reads) == 3 and fs.names == man["videos"]                      # each video read once
+    eager = build_frameset([real(folder / f"{n}.npz") for n in man["videos"]], CFG)
+    np.testing.assert_array_equal(fs.field, eager.field)
+    assert videos[1:].names == man["videos"][1:]
+    (folder / f"{man['videos'][1]}.npz").unlink()
+    with pytest.raises(D.LabelFormatError, match=f"{man['videos'][1]}.npz: labeled video file does not exist"):
+        D.open_labels(folder)                                                  # up front, naming the file

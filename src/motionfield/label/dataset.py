@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import json
 from dataclasses import dataclass
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -116,7 +117,30 @@ def read_manifest(root: Path) -> dict[str, Any]:
     return man
 
 
-def open_labels(root: Path) -> tuple[dict[str, Any], list[LabeledVideo]]:
-    """Read a labeled dataset folder: (manifest, videos in manifest order)."""
+class LabeledVideos(Sequence):
+    """The videos of a labeled dataset folder in manifest order, each read from its file when it is accessed
+    (not kept): a policy frames one video at a time, so a dataset larger than memory at camera resolution (200
+    demos at 320x240 are ~20 GB of arrays) still loads. ``names`` needs no file."""
+
+    def __init__(self, root: Path, names: Sequence[str]):
+        self.root, self.names = Path(root), [str(n) for n in names]
+
+    def __len__(self) -> int:
+        return len(self.names)
+
+    def __getitem__(self, index):
+        if isinstance(index, slice):
+            return LabeledVideos(self.root, self.names[index])
+        return read_video_labels(self.root / f"{self.names[index]}.npz")
+
+
+def open_labels(root: Path) -> tuple[dict[str, Any], LabeledVideos]:
+    """Open a labeled dataset folder: (manifest, its videos in manifest order, read on access; a missing video
+    file fails here, before any is read)."""
     man = read_manifest(root)
-    return man, [read_video_labels(Path(root) / f"{name}.npz") for name in man["videos"]]
+    videos = LabeledVideos(root, man["videos"])
+    for name in videos.names:
+        if not (videos.root / f"{name}.npz").exists():
+            raise LabelFormatError(f"{videos.root / f'{name}.npz'}: labeled video file does not exist "
+                                   f"(listed in {Path(root) / 'manifest.json'})")
+    return man, videos

@@ -215,8 +215,9 @@ def build_frameset(videos: Sequence[LabeledVideo], cfg: PolicyConfig, stride: in
     hw = (cfg.height, cfg.width)
     keys = ("rgb", "depth", "mask_object", "mask_target", "field", "valid", "K", "up", "box")
     cols: dict[str, list[np.ndarray]] = {k: [] for k in keys}
-    vid, frm = [], []
-    for vi, lv in enumerate(videos):
+    vid, frm, names = [], [], []
+    for vi, lv in enumerate(videos):                     # one video in memory at a time (a lazy sequence)
+        names.append(lv.name)
         h_field, h_valid = horizon_labels(lv, stride, cfg.horizon)
         for t in range(len(lv)):
             box = view_box(cfg, lv.mask_object[t], lv.mask_target[t])
@@ -238,7 +239,7 @@ def build_frameset(videos: Sequence[LabeledVideo], cfg: PolicyConfig, stride: in
     arr = {k: np.stack(v) if v else np.zeros((0, *shapes.get(k, (h, w))), _EMPTY_DTYPES.get(k, bool))
            for k, v in cols.items()}
     return FrameSet(**arr, video=np.asarray(vid, np.int64), frame=np.asarray(frm, np.int64),
-                    names=[v.name for v in videos])
+                    names=names)
 
 
 def split_by_episode(names: Sequence[str], val_fraction: float, seed: int) -> tuple[list[str], list[str]]:

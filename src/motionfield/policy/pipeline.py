@@ -19,7 +19,7 @@ import torch
 from motionfield.config import to_dict
 from motionfield.estimator.unet import num_parameters
 from motionfield.io import atomic_path, save_json
-from motionfield.label.dataset import open_labels
+from motionfield.label.dataset import LabeledVideos, open_labels
 from motionfield.policy.config import PolicyConfig
 from motionfield.policy.data import (FrameBatcher, FrameSet, Normalizer, PolicyDataError, build_frameset,
                                      evenly_spaced, split_by_episode)
@@ -37,11 +37,10 @@ log = logging.getLogger("motionfield.policy")
 def load_framesets(pcfg: PolicyConfig, root: Path, seed: int) -> tuple[FrameSet, FrameSet, dict[str, Any]]:
     """(train frames, val frames, manifest) of a labeled dataset folder at the policy resolution."""
     manifest, videos = open_labels(root)
-    train_names, val_names = split_by_episode([v.name for v in videos], pcfg.train.val_fraction, seed)
-    by_name = {v.name: v for v in videos}
+    train_names, val_names = split_by_episode(videos.names, pcfg.train.val_fraction, seed)
     stride = int(manifest.get("stride", 1))
-    train = build_frameset([by_name[n] for n in train_names], pcfg, stride)
-    val = build_frameset([by_name[n] for n in val_names], pcfg, stride)
+    train = build_frameset(LabeledVideos(root, train_names), pcfg, stride)
+    val = build_frameset(LabeledVideos(root, val_names), pcfg, stride)
     if len(train) == 0:
         raise PolicyDataError(f"{root}: no training frame has >= {pcfg.train.min_valid_pixels} labeled object "
                               f"pixels in the policy's view ({pcfg.view}, {pcfg.height}x{pcfg.width}; "

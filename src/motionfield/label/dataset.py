@@ -18,8 +18,8 @@ Layout of ``data/labels/<task>/<labeler>/``::
 from __future__ import annotations
 
 import json
-from dataclasses import dataclass
 from collections.abc import Sequence
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 

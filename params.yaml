@@ -773,6 +773,7 @@ policy:
     twist_weight: 1.0
     residual: false
     tilt: true
+    pooled_channels: []
   model:
     base_channels: 8
     channel_mults:

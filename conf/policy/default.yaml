@@ -31,6 +31,7 @@ rigid:
   twist_weight: 1.0             # + this x masked Huber of the twist against the twist fitted to the label
   residual: false               # add the per-pixel motion head (non-rigid parts)
   tilt: true                    # false: translation + yaw only (4 DoF); needs T_bc
+  pooled_channels: []           # e.g. [32, 64, 128, 128]: a pooled CNN's twist added to the votes' mean; [] = off
 model:                          # estimator.unet.UNet (appendix A: 48 base channels, 5 levels, dual head)
   base_channels: 8
   channel_mults: [1, 2, 4, 8, 8]

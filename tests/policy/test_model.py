@@ -259,6 +259,35 @@ def test_rigid_output_without_residual_predicts_a_rigid_field(setup, head):
         assert np.abs(P1 - P0).max() > 1e-6                                        # and not trivially zero
 
 
+@pytest.mark.parametrize("head", HEADS.names())
+def test_pooled_twist_starts_at_the_votes_and_learns(setup, head):
+    """``rigid.pooled_channels``: a pooled CNN adds its twist to the votes' mean; zero at init, then trained."""
+    from dataclasses import replace
+
+    from motionfield.config import ConfigError
+    from motionfield.policy.config import RigidConfig
+
+    pcfg, fs, norm, b = setup
+    batch = b.batch(np.arange(2))
+    plain = _model(pcfg, norm, head=head, output="rigid")
+    pooled = _model(pcfg, norm, head=head, output="rigid", rigid=replace(pcfg.rigid, pooled_channels=[8, 16]))
+    assert plain.head.pooled is None and pooled.head.pooled is not None
+    enc = pooled.encode(batch)
+    x = enc.x if head == "gaussian" else torch.cat([enc.x, torch.zeros(2, 4, *enc.x.shape[2:])], 1)
+    assert torch.equal(pooled.head.pooled(x), torch.zeros(2, 6))                  # zero-initialised output
+    pooled.train()
+    opt = torch.optim.SGD(pooled.head.pooled.parameters(), lr=0.1)
+    for _ in range(2):
+        terms = pooled(b.train_batch(0, 2, 0, 1, 0, AugmentConfig()), torch.Generator().manual_seed(0))
+        opt.zero_grad()
+        terms["total"].backward()
+        assert pooled.head.pooled.out.weight.grad.abs().sum() > 0                 # the twist loss reaches it
+        opt.step()
+    assert pooled.head.pooled(x).abs().sum() > 0                                  # and it now adds a twist
+    with pytest.raises(ConfigError, match="pooled_channels"):
+        RigidConfig(pooled_channels=[12])
+
+
 def test_validation_rotation_error_is_the_angle_between_the_fitted_rotations():
     from motionfield.geometry.batched import unproject_pixels
     from motionfield.policy.train import rotation_errors

@@ -217,6 +217,12 @@ class RigidConfig:
             ``loss.alpha > 0`` the pixel loss still sees the tilted label motion). Ignored by the ``field``
             output. The vertical is each video's ``T_bc`` z axis (a video without one: the optical axis), as for
             ``vertical_unit_deg``; ``Policy.predict`` then needs ``T_bc``.
+        pooled_channels: a second path to the twist, added to the votes' mean: a small CNN over the U-Net's
+            input (per entry a 3x3 conv of that many channels, GroupNorm, SiLU, 2x max-pool), global average
+            pooling and a zero-initialised linear layer to the 6 twist units (so training starts from the votes
+            alone). ``[]`` = off. Why: the policy's U-Net is narrow (8 base channels at the tiny scale) and reads
+            the twist as a mean of per-pixel votes; a wider pooled encoder reads a relation between two objects
+            (insert's peg against its slot, modulo 90 deg) from the whole view. Each entry a multiple of 8.
     """
 
     rotation_unit_deg: float = 0.5
@@ -224,12 +230,15 @@ class RigidConfig:
     twist_weight: float = 1.0
     residual: bool = False
     tilt: bool = True
+    pooled_channels: list[int] = field(default_factory=list)
 
     def __post_init__(self) -> None:
         check(self.rotation_unit_deg > 0, "policy.rigid.rotation_unit_deg", self.rotation_unit_deg, "must be > 0")
         check(self.vertical_unit_deg >= 0, "policy.rigid.vertical_unit_deg", self.vertical_unit_deg,
               "must be >= 0 (0 = rotation_unit_deg)")
         check(self.twist_weight >= 0, "policy.rigid.twist_weight", self.twist_weight, "must be >= 0")
+        check(all(int(c) > 0 and int(c) % 8 == 0 for c in self.pooled_channels), "policy.rigid.pooled_channels",
+              self.pooled_channels, "must be positive multiples of 8 (GroupNorm of 8 groups), [] = off")
 
 
 @dataclass

@@ -24,7 +24,9 @@ Outputs (registry ``OUTPUTS``, ``policy.output``): how the U-Net's heads become 
   vertical in ``policy.rigid.vertical_unit_deg``); the masked mean of
   the votes, applied about the object's centroid to every pixel's predicted 3D point, is the motion (plus the
   motion head as a per-pixel residual with ``policy.rigid.residual``). The twist is also supervised directly:
-  masked Huber against the twist a weighted Kabsch fits to the label (``policy.rigid.twist_weight``).
+  masked Huber against the twist a weighted Kabsch fits to the label (``policy.rigid.twist_weight``). With
+  ``policy.rigid.pooled_channels`` a pooled CNN over the same input (:class:`PooledTwist`) adds its own twist to
+  the votes' mean.
 """
 from __future__ import annotations
 
@@ -228,9 +230,16 @@ class RigidOutput(FieldOutput):
         w = twist[:, 3:]
         return torch.cat([twist[:, :3], (w * up).sum(1, keepdim=True) * up], dim=1)
 
+    def twist(self, raw: dict[str, torch.Tensor], enc: Encoded) -> torch.Tensor:
+        """B,6 predicted twist: the votes' masked mean (+ the pooled encoder's twist), kept upright."""
+        twist = _masked_mean(raw["twist"].float(), enc.mask)
+        if "twist_pooled" in raw:
+            twist = twist + raw["twist_pooled"].float()
+        return self.upright(twist, enc)
+
     def __call__(self, raw, enc):
         depth = raw["depth"].float()
-        twist = self.upright(_masked_mean(raw["twist"].float(), enc.mask), enc)
+        twist = self.twist(raw, enc)
         motion = rigid_field(twist, self._points(depth, enc), enc.mask, self.norm.motion_scale_m,
                              self.to_radians(enc))
         if self.cfg.rigid.residual:
@@ -256,7 +265,7 @@ class RigidOutput(FieldOutput):
     def loss_terms(self, terms, raw, enc, x0, loss_mask):
         if self.cfg.rigid.twist_weight == 0:
             return terms
-        pred = self.upright(_masked_mean(raw["twist"].float(), enc.mask), enc)
+        pred = self.twist(raw, enc)
         target, ok = self.label_twist(x0, enc, loss_mask, raw["depth"])
         target = self.upright(target, enc)
         h = F.huber_loss(pred, target, reduction="none", delta=self.cfg.loss.huber_delta).sum(1)
@@ -265,6 +274,27 @@ class RigidOutput(FieldOutput):
 
 
 # ------------------------------------------------------------------------------------------------- heads
+class PooledTwist(nn.Module):
+    """A CNN from the U-Net's input to one twist (B,6): per entry of ``channels`` a 3x3 conv, GroupNorm(8), SiLU
+    and a 2x max-pool, then global average pooling and a linear layer initialised at zero (``policy.rigid.
+    pooled_channels``)."""
+
+    def __init__(self, in_channels: int, channels: list[int]):
+        super().__init__()
+        layers: list[nn.Module] = []
+        c_in = in_channels
+        for c in channels:
+            layers += [nn.Conv2d(c_in, c, 3, padding=1), nn.GroupNorm(8, c), nn.SiLU(), nn.MaxPool2d(2)]
+            c_in = c
+        self.features = nn.Sequential(*layers, nn.AdaptiveAvgPool2d(1), nn.Flatten())
+        self.out = nn.Linear(c_in, 6)
+        nn.init.zeros_(self.out.weight)
+        nn.init.zeros_(self.out.bias)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return self.out(self.features(x))
+
+
 class PolicyHead(nn.Module, ABC):
     """A way to turn the observation channels into the normalised field x0."""
 
@@ -272,6 +302,19 @@ class PolicyHead(nn.Module, ABC):
         super().__init__()
         self.cfg = cfg
         self.output = output
+        pooled = cfg.rigid.pooled_channels if cfg.output == "rigid" else []
+        self.pooled = PooledTwist(self.unet_in_channels(in_channels), pooled) if pooled else None
+
+    def unet_in_channels(self, in_channels: int) -> int:
+        """Channels of the U-Net's input (the observation's, plus x_t for diffusion)."""
+        return in_channels
+
+    def backbone(self, x: torch.Tensor, t: torch.Tensor | None = None) -> dict[str, torch.Tensor]:
+        """The U-Net's named outputs of its input ``x`` (+ ``twist_pooled`` B,6 with the pooled encoder)."""
+        raw = self.unet(x) if t is None else self.unet(x, t)
+        if self.pooled is not None:
+            raw["twist_pooled"] = self.pooled(x)
+        return raw
 
     @abstractmethod
     def loss(self, enc: Encoded, x0: torch.Tensor, loss_mask: torch.Tensor,
@@ -295,12 +338,12 @@ class GaussianHead(PolicyHead):
         self.unet = UNet(in_channels, output.heads, cfg.model)
 
     def loss(self, enc, x0, loss_mask, generator):
-        raw = self.unet(enc.x)
+        raw = self.backbone(enc.x)
         terms = masked_huber(self.output(raw, enc), x0, loss_mask, self.cfg.loss.alpha, self.cfg.loss.huber_delta)
         return self.output.loss_terms(terms, raw, enc, x0, loss_mask)
 
     def sample(self, enc, generator):
-        return self.output(self.unet(enc.x), enc) * enc.mask
+        return self.output(self.backbone(enc.x), enc) * enc.mask
 
 
 def _randn(shape: tuple[int, ...], generator: torch.Generator | None, device: torch.device) -> torch.Tensor:
@@ -324,11 +367,14 @@ class DiffusionHead(PolicyHead):
                                        timestep_spacing=d.timestep_spacing, set_alpha_to_one=True)
         self.register_buffer("alphas_cumprod", self.scheduler.alphas_cumprod.clone().float(), persistent=False)
 
+    def unet_in_channels(self, in_channels: int) -> int:
+        return in_channels + FIELD_CHANNELS
+
     def _noise_mask(self, enc: Encoded) -> torch.Tensor:
         return enc.mask if self.cfg.diffusion.masked_noise else torch.ones_like(enc.mask)
 
     def _raw(self, enc: Encoded, x_t: torch.Tensor, t: torch.Tensor) -> dict[str, torch.Tensor]:
-        return self.unet(torch.cat([enc.x, x_t.to(enc.x.dtype)], dim=1), t)
+        return self.backbone(torch.cat([enc.x, x_t.to(enc.x.dtype)], dim=1), t)
 
     def _denoise(self, enc: Encoded, x_t: torch.Tensor, t: torch.Tensor) -> torch.Tensor:
         return self.output(self._raw(enc, x_t, t), enc)

@@ -222,7 +222,9 @@ class RigidConfig:
             pooling and a zero-initialised linear layer to the 6 twist units (so training starts from the votes
             alone). ``[]`` = off. Why: the policy's U-Net is narrow (8 base channels at the tiny scale) and reads
             the twist as a mean of per-pixel votes; a wider pooled encoder reads a relation between two objects
-            (insert's peg against its slot, modulo 90 deg) from the whole view. Each entry a multiple of 8.
+            (insert's peg against its slot, modulo 90 deg) from the whole view. Each entry a multiple of 8. The
+            diffusion head feeds it the U-Net's input too (observation and x_t, without the timestep). Measured on
+            insert: a sharper field, not the turn (README, Policy).
     """
 
     rotation_unit_deg: float = 0.5

@@ -198,6 +198,13 @@ sim:
       - 0.02
       - 0.035
       area_half_m: 0.05
+      start: side
+      start_half_m: 0.13
+      start_clearance_m: 0.07
+      start_side_m:
+      - 0.08
+      - 0.11
+      start_along_m: 0.02
       bins: 20
       lateral_tol_m: 0.012
       min_coverage: 0.9

@@ -160,3 +160,25 @@ def test_layout_yaws_stay_in_sim_layout_yaw_deg(name, smoke_sim):
     assert np.all((np.degrees(drawn) >= 10.0) & (np.degrees(drawn) <= 20.0))
     full = TASKS[name](getattr(smoke_sim.tasks, name), yaw_deg=(-180.0, 180.0))
     assert full.draw_yaw(np.random.default_rng(3)) == np.random.default_rng(3).uniform(-np.pi, np.pi)
+
+
+def test_track_pen_starts_beside_the_cable_so_the_approach_never_crosses_it():
+    # `start: side` (the default): the approach ends at the cable's first point from across its heading, so no
+    # demonstrated motion passes over the cable against the tracing direction; `anywhere` (the old rule) often does
+    import motionfield.sim.tasks.track as tr
+
+    def crossings(start):
+        task = TASKS["track"](tr.TrackConfig(start=start), yaw_deg=(-30, 30))
+        n = 0
+        for i in range(200):
+            lay = task.sample_layout(np.random.default_rng(i))
+            pts, p0 = lay.info["points"], lay.object_start[:2, 3]
+            assert tr.nearest_on_polyline(p0, pts)[0] > task.cfg.start_clearance_m
+            path = np.linspace(p0, pts[0, :2], 50)[:-5]           # the tip's approach, short of the start point
+            n += np.min(np.linalg.norm(path[:, None] - pts[8:, None, :2].transpose(1, 0, 2), axis=2)) < 0.03
+        return n
+
+    assert crossings("side") == 0
+    assert crossings("anywhere") > 60
+    with pytest.raises(ValueError, match="sim.tasks.track.start"):
+        tr.TrackConfig(start="behind")

@@ -19,6 +19,7 @@ from motionfield.sim.tasks import register_task
 from motionfield.sim.tasks.base import R_TOP_GRASP, Grasp, Layout, Task, planar_pose
 
 NUM_CABLE_SEGMENTS = 12
+TRACK_STARTS = ("side", "anywhere")
 
 
 @dataclass
@@ -29,7 +30,13 @@ class TrackConfig:
         line_radius_m: cable radius.
         pitch_deg: [low, high] downward pitch of the pen while tracking.
         tip_height_m: [low, high] tip height above the table while tracking.
-        area_half_m: cable centre and pen start uniform in a square of this half side around the look-at point.
+        area_half_m: cable centre uniform in a square of this half side around the look-at point.
+        start: where the pen starts (lying, at least ``start_clearance_m`` from the cable, within
+            ``start_half_m`` of the look-at point): ``side`` = beside the cable's first point, across its
+            heading (``start_side_m`` [low, high] away, up to ``start_along_m`` along it), so the approach meets
+            the cable at its start and never crosses it; ``anywhere`` = uniform in the square (sessions <= 16:
+            the approach often passes over the cable, away from the camera, against the tracing direction,
+            which a policy that sees one frame cannot tell from tracing).
         bins, lateral_tol_m, min_coverage, max_tip_height_m: success check.
         track_speed_mps: nominal spot speed along the cable (speed 1).
         durations_s: nominal durations of lift and approach.
@@ -43,6 +50,11 @@ class TrackConfig:
     pitch_deg: list[float] = field(default_factory=lambda: [40.0, 60.0])
     tip_height_m: list[float] = field(default_factory=lambda: [0.02, 0.035])
     area_half_m: float = 0.05
+    start: str = "side"
+    start_half_m: float = 0.13
+    start_clearance_m: float = 0.07
+    start_side_m: list[float] = field(default_factory=lambda: [0.08, 0.11])
+    start_along_m: float = 0.02
     bins: int = 20
     lateral_tol_m: float = 0.012
     min_coverage: float = 0.9
@@ -61,6 +73,11 @@ class TrackConfig:
         check(10.0 <= self.pitch_deg[0] and self.pitch_deg[1] <= 90.0, k + "pitch_deg", self.pitch_deg,
               "must be within [10, 90]")
         check(self.bins >= 2, k + "bins", self.bins, "must be >= 2")
+        check(self.start in TRACK_STARTS, k + "start", self.start, f"must be one of {list(TRACK_STARTS)}")
+        check(len(self.start_side_m) == 2 and 0 < self.start_side_m[0] <= self.start_side_m[1], k + "start_side_m",
+              self.start_side_m, "must be a positive [low, high] pair")
+        check(self.start_side_m[1] > self.start_clearance_m, k + "start_side_m", self.start_side_m,
+              "its high end must exceed start_clearance_m")
         check(0 < self.min_coverage <= 1, k + "min_coverage", self.min_coverage, "must be in (0, 1]")
         check(self.lateral_tol_m > 0 and self.track_speed_mps > 0, k + "lateral_tol_m/track_speed_mps",
               (self.lateral_tol_m, self.track_speed_mps), "must be > 0")
@@ -127,16 +144,38 @@ class Track(Task):
         pts[:, :2] += mid - pts[len(pts) // 2, :2]
         if np.dot(pts[-1, :2] - pts[0, :2], self.camera_xy - mid) < 0:
             pts = pts[::-1].copy()     # trace towards the camera: the hand stays behind the pen in view
-        for _ in range(1000):       # pen start: lying, at least 7 cm from the cable
-            p0 = self.centre + rng.uniform(-0.13, 0.13, 2)
-            if nearest_on_polyline(p0, pts)[0] > 0.07:
-                break
+        p0 = self.pen_start(rng, pts)
         yaw0 = self.draw_yaw(rng)
         tangent = pts[1, :2] - pts[0, :2]
         return Layout(object_start=planar_pose(p0[0], p0[1], 1.25 * c.pen_radius_m + 1e-4, yaw0),
                       info={"points": pts, "heading": float(np.arctan2(tangent[1], tangent[0])),
                             "pitch": np.radians(rng.uniform(*c.pitch_deg)), "tip_h": rng.uniform(*c.tip_height_m)},
                       keepout=np.concatenate([pts[::8, :2], p0[None]]))
+
+    def pen_start(self, rng: np.random.Generator, pts: np.ndarray) -> np.ndarray:
+        """(2,) xy of the lying pen at t = 0 for the cable ``pts`` (see ``TrackConfig.start``)."""
+        c = self.cfg
+        t = pts[1, :2] - pts[0, :2]
+        t /= np.linalg.norm(t)
+        n = np.array([-t[1], t[0]])
+        # within start_half_m of the look-at point, or no farther out than the cable's start (each axis); when
+        # no draw is, the clear one that oversteps that bound least (a cable start near the area's corner)
+        half = np.maximum(c.start_half_m, np.abs(pts[0, :2] - self.centre))
+        p0, best, best_over = self.centre, None, np.inf
+        for _ in range(1000):
+            if c.start == "side":
+                p0 = pts[0, :2] + rng.choice([-1.0, 1.0]) * rng.uniform(*c.start_side_m) * n \
+                    + rng.uniform(-c.start_along_m, c.start_along_m) * t
+            else:
+                p0 = self.centre + rng.uniform(-c.start_half_m, c.start_half_m, 2)
+            if nearest_on_polyline(p0, pts)[0] <= c.start_clearance_m:
+                continue
+            over = float(np.max(np.abs(p0 - self.centre) - half))
+            if over <= 0.0:
+                return p0
+            if over < best_over:
+                best, best_over = p0, over
+        return p0 if best is None else best
 
     def moves(self, layout: Layout) -> list[Move]:
         c, info = self.cfg, layout.info

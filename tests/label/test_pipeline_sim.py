@@ -21,6 +21,7 @@ def sim_demo(task: str = "track", frames: int = 10, width: int = 320, height: in
     cfg = copy.deepcopy(load(preset="smoke"))
     cfg.sim.camera.width, cfg.sim.camera.height = width, height
     cfg.sim.layout_yaw_deg = [-180.0, 180.0]   # the layout these figures were measured on (README, GrabCut)
+    cfg.sim.tasks.track.start = "anywhere"      # ... with the pen's start of then (in view from the first frame)
     env = make_task(task, cfg.sim)
     obs = [env.reset(seed=0, agent="hand")]
     obs += [env.step_demo() for _ in range(frames - 1)]

@@ -175,7 +175,7 @@ def test_track_pen_starts_beside_the_cable_so_the_approach_never_crosses_it():
             pts, p0 = lay.info["points"], lay.object_start[:2, 3]
             assert tr.nearest_on_polyline(p0, pts)[0] > task.cfg.start_clearance_m
             path = np.linspace(p0, pts[0, :2], 50)[:-5]           # the tip's approach, short of the start point
-            n += np.min(np.linalg.norm(path[:, None] - pts[8:, None, :2].transpose(1, 0, 2), axis=2)) < 0.03
+            n += np.min(np.linalg.norm(path[:, None] - pts[None, 8:, :2], axis=2)) < 0.03
         return n
 
     assert crossings("side") == 0

@@ -31,12 +31,14 @@ class TrackConfig:
         pitch_deg: [low, high] downward pitch of the pen while tracking.
         tip_height_m: [low, high] tip height above the table while tracking.
         area_half_m: cable centre uniform in a square of this half side around the look-at point.
-        start: where the pen starts (lying, at least ``start_clearance_m`` from the cable, within
-            ``start_half_m`` of the look-at point): ``side`` = beside the cable's first point, across its
-            heading (``start_side_m`` [low, high] away, up to ``start_along_m`` along it), so the approach meets
-            the cable at its start and never crosses it; ``anywhere`` = uniform in the square (sessions <= 16:
-            the approach often passes over the cable, away from the camera, against the tracing direction,
-            which a policy that sees one frame cannot tell from tracing).
+        start: where the pen starts (lying, at least ``start_clearance_m`` from the cable): ``side`` = beside
+            the cable's first point, across its heading (``start_side_m`` [low, high] away, up to
+            ``start_along_m`` along it), so the approach meets the cable at its start and never crosses it; kept
+            within ``start_half_m`` of the look-at point or the cable start's own extent per axis where a draw
+            allows (5.5% of +-30-deg layouts overstep it, by <= 1.6 cm beyond that extent); ``anywhere`` =
+            uniform in the square of half side ``start_half_m`` (the rule before session 17: the approach often
+            passes over the cable, away from the camera, against the tracing direction, which a policy that
+            sees one frame cannot tell from tracing).
         bins, lateral_tol_m, min_coverage, max_tip_height_m: success check.
         track_speed_mps: nominal spot speed along the cable (speed 1).
         durations_s: nominal durations of lift and approach.
@@ -161,7 +163,7 @@ class Track(Task):
         # within start_half_m of the look-at point, or no farther out than the cable's start (each axis); when
         # no draw is, the clear one that oversteps that bound least (a cable start near the area's corner)
         half = np.maximum(c.start_half_m, np.abs(pts[0, :2] - self.centre))
-        p0, best, best_over = self.centre, None, np.inf
+        p0, best, best_over = None, None, np.inf
         for _ in range(1000):
             if c.start == "side":
                 p0 = pts[0, :2] + rng.choice([-1.0, 1.0]) * rng.uniform(*c.start_side_m) * n \

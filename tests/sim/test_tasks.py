@@ -182,3 +182,24 @@ def test_track_pen_starts_beside_the_cable_so_the_approach_never_crosses_it():
     assert crossings("anywhere") > 60
     with pytest.raises(ValueError, match="sim.tasks.track.start"):
         tr.TrackConfig(start="behind")
+
+
+@pytest.mark.slow
+def test_track_metrics_say_which_part_of_the_skill_an_episode_missed(smoke_sim):
+    # the demo points the pen down at its pitch, brings the tip over the cable and keeps the spot on it; a
+    # robot that stands still leaves the pen lying where it started, >= start_clearance_m from the cable
+    env = make_task("track", smoke_sim)
+    c = env.task.cfg
+    env.reset(seed=1, agent="hand")
+    while not env.demo_done:
+        env.step_demo()
+    demo = env.metrics()
+    assert demo["coverage"] >= c.min_coverage and demo["max_pitch_deg"] >= c.pitch_deg[0] - 1.0
+    assert demo["closest_tip_m"] < c.lateral_tol_m and demo["spot_on_cable"] > 0.6
+    env.reset(seed=1, agent="robot")
+    for _ in range(5):
+        env.step_to(env.holder_target())
+    idle = env.metrics()
+    assert idle["max_pitch_deg"] < 5.0 and idle["spot_on_cable"] == 0.0 and idle["coverage"] == 0.0
+    assert c.start_clearance_m - 0.01 < idle["closest_tip_m"] < 1.0
+    env.close()

@@ -3,6 +3,12 @@
 The light spot is where the pen's axis (object +x, out of the lit tip) meets the table plane. Success: the spot
 passed within ``lateral_tol_m`` of at least ``min_coverage`` of the cable (in ``bins`` equal arc-length bins)
 while the tip was at most ``max_tip_height_m`` above the table and pointing down.
+
+Besides ``coverage``, ``Track.metrics`` says which part of the skill an episode missed: ``max_pitch_deg`` (did the
+pen ever point down; the demos pitch it by 40-60 deg), ``closest_tip_m`` (how near the tip came to the cable in
+the table's plane, at most ``max_tip_height_m`` above it: did the pen reach the cable at all) and
+``spot_on_cable`` (the fraction of the time the pen pointed down with its tip that low that the spot was on the
+cable: does it follow the cable once there).
 """
 from __future__ import annotations
 
@@ -98,17 +104,22 @@ def cable_points(start_xy, heading: float, curvature: float, length: float, n: i
     return np.stack([start_xy[0] + x, start_xy[1] + y, np.zeros(n)], axis=1)
 
 
+def nearest_on_segments(q: np.ndarray, a: np.ndarray, ab: np.ndarray, len2: np.ndarray) -> tuple[float, int, float]:
+    """(squared distance, segment index, fraction along it) of the point nearest to ``q`` (2,) on the segments
+    from ``a`` (n,2) along ``ab`` (n,2) of squared lengths ``len2`` (n,) (floored away from 0)."""
+    t = np.clip(((q - a) * ab).sum(axis=1) / len2, 0.0, 1.0)
+    dist2 = ((a + t[:, None] * ab - q) ** 2).sum(axis=1)
+    i = int(np.argmin(dist2))
+    return float(dist2[i]), i, float(t[i])
+
+
 def nearest_on_polyline(p: np.ndarray, points: np.ndarray) -> tuple[float, float]:
     """(distance (m), arc-length fraction in [0,1]) of the polyline point nearest to p (2,) in xy."""
-    a, b = points[:-1, :2], points[1:, :2]
-    ab = b - a
+    a, ab = points[:-1, :2], np.diff(points[:, :2], axis=0)
     L = np.linalg.norm(ab, axis=1)
-    t = np.clip(np.einsum("ij,ij->i", p[None] - a, ab) / np.maximum(L**2, 1e-12), 0.0, 1.0)
-    q = a + t[:, None] * ab
-    d = np.linalg.norm(q - p[None], axis=1)
-    i = int(np.argmin(d))
+    d2, i, t = nearest_on_segments(np.asarray(p, np.float64)[:2], a, ab, np.maximum(L**2, 1e-12))
     cum = np.concatenate([[0.0], np.cumsum(L)])
-    return float(d[i]), float((cum[i] + t[i] * L[i]) / cum[-1])
+    return float(np.sqrt(d2)), float((cum[i] + t * L[i]) / cum[-1])
 
 
 @register_task
@@ -224,6 +235,7 @@ class Track(Task):
         self._segments = (a, ab, np.concatenate([[0.0], np.cumsum(np.linalg.norm(ab, axis=1))]))
         self._seg_len2 = np.maximum((ab**2).sum(axis=1), 1e-12)
         self.covered = np.zeros(self.cfg.bins, bool)
+        self._max_pitch, self._closest, self._pointing, self._on = -90.0, np.inf, 0, 0   # see metrics()
         self._check(world)
 
     def on_substep(self, world) -> None:
@@ -234,19 +246,30 @@ class Track(Task):
         b = world.obj
         p = world.data.xpos[b]
         d = world.data.xmat[b, [0, 3, 6]]               # object x axis in the world
-        if d[2] > -0.2 or not 0.0 <= p[2] <= self.cfg.max_tip_height_m:
+        self._max_pitch = max(self._max_pitch, float(np.degrees(np.arcsin(np.clip(-d[2], -1.0, 1.0)))))
+        if not 0.0 <= p[2] <= self.cfg.max_tip_height_m:
             return
-        spot = p[:2] + d[:2] * (-p[2] / d[2])
-        a, ab, cum = self._segments
-        t = np.clip(((spot - a) * ab).sum(axis=1) / self._seg_len2, 0.0, 1.0)
-        dist2 = ((a + t[:, None] * ab - spot) ** 2).sum(axis=1)
-        i = int(np.argmin(dist2))
-        if dist2[i] <= self.cfg.lateral_tol_m ** 2:
-            frac = (cum[i] + t[i] * (cum[i + 1] - cum[i])) / cum[-1]
+        self._closest = min(self._closest, self._nearest(p[:2])[0])
+        if d[2] > -0.2:
+            return
+        dist2, i, t = self._nearest(p[:2] + d[:2] * (-p[2] / d[2]))      # the light spot
+        self._pointing += 1
+        if dist2 <= self.cfg.lateral_tol_m ** 2:
+            self._on += 1
+            cum = self._segments[2]
+            frac = (cum[i] + t * (cum[i + 1] - cum[i])) / cum[-1]
             self.covered[min(int(frac * self.cfg.bins), self.cfg.bins - 1)] = True
+
+    def _nearest(self, q: np.ndarray) -> tuple[float, int, float]:
+        """:func:`nearest_on_segments` on this episode's cable."""
+        return nearest_on_segments(q, self._segments[0], self._segments[1], self._seg_len2)
 
     def success(self, world) -> bool:
         return float(self.covered.mean()) >= self.cfg.min_coverage
 
     def metrics(self, world) -> dict[str, float]:
-        return {"success": float(self.success(world)), "coverage": float(self.covered.mean())}
+        """coverage, max_pitch_deg, closest_tip_m (1.0 when the tip never came that low), spot_on_cable (0 when
+        the pen never pointed down): see the module's docstring."""
+        return {"success": float(self.success(world)), "coverage": float(self.covered.mean()),
+                "max_pitch_deg": self._max_pitch, "closest_tip_m": float(min(np.sqrt(self._closest), 1.0)),
+                "spot_on_cable": self._on / max(self._pointing, 1)}

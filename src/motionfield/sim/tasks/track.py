@@ -41,7 +41,8 @@ class TrackConfig:
             the cable's first point, across its heading (``start_side_m`` [low, high] away, up to
             ``start_along_m`` along it), so the approach meets the cable at its start and never crosses it; kept
             within ``start_half_m`` of the look-at point or the cable start's own extent per axis where a draw
-            allows (5.5% of +-30-deg layouts overstep it, by <= 1.6 cm beyond that extent); ``anywhere`` =
+            allows (1.9% of +-30-deg layouts overstep that bound, by <= 1.6 cm; the pen is still in view at
+            frame 0: >= 111 px at 160x120 in 400 small-preset layouts); ``anywhere`` =
             uniform in the square of half side ``start_half_m`` (the rule before session 17: the approach often
             passes over the cable, away from the camera, against the tracing direction, which a policy that
             sees one frame cannot tell from tracing).

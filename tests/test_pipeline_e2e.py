@@ -18,7 +18,9 @@ def _copy_tracked(dst: Path) -> None:
     files = subprocess.run(["git", "ls-files", "-co", "--exclude-standard"], cwd=REPO_ROOT, check=True,
                            capture_output=True, text=True).stdout.splitlines()
     for f in files:
-        if f == "dvc.lock":   # a local `make run` leaves one (untracked): the copy must start without a lock
+        # the committed tiny run's lock and metrics: the copy starts without them, so that every output the
+        # test finds is one this run wrote
+        if f == "dvc.lock" or f.startswith("metrics/"):
             continue
         src = REPO_ROOT / f
         if src.is_file():

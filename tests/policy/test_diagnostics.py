@@ -9,7 +9,7 @@ import pytest
 
 from motionfield.policy.config import PolicyConfig
 from motionfield.policy.data import build_frameset
-from motionfield.policy.diagnostics import YAWING_DEG, compare_labels, frame_twists, main
+from motionfield.policy.diagnostics import YAWING_DEG, compare_labels, frame_twists, main, span_mask
 from tests.policy import fake
 
 CFG = PolicyConfig(horizon=1)
@@ -108,6 +108,21 @@ def test_compare_labels_on_given_frames(frames2):
         compare_labels(fs, other, {("nope", 0)})
 
 
+def test_span_keeps_that_part_of_each_demo(frames):
+    """Each video has 6 labeled frames (given out of order here): ``0:0.5`` keeps its first 3, ``0.5:1`` the last
+    3, in every video; the two spans partition the frames."""
+    order = np.random.default_rng(0).permutation(len(frames))
+    fs = frames.subset(order)
+    first, rest = span_mask(fs, (0.0, 0.5)), span_mask(fs, (0.5, 1.0))
+    assert not (first & rest).any() and (first | rest).all()
+    for v in range(3):
+        on = fs.video == v
+        assert sorted(fs.frame[on & first]) == sorted(fs.frame[on])[:3]
+    assert span_mask(fs, (0.0, 2.0)).all() and span_mask(fs, (0.9, 1.0)).sum() == 3      # each video's last frame
+    with pytest.raises(ValueError, match="0 <= A < B"):
+        span_mask(fs, (0.5, 0.5))
+
+
 def test_labels_command(tmp_path, capsys):
     ref = fake.write_dataset(tmp_path / "a", labeler="oracle", videos=2, frames=6)
     other = fake.write_dataset(tmp_path / "b", labeler="estimator", videos=2, frames=6)
@@ -123,9 +138,14 @@ def test_labels_command(tmp_path, capsys):
                  str(without)]) == 0
     fw, fo = json.loads(within.read_text()), json.loads(without.read_text())
     assert fw["frames_reference"] == fo["frames_reference"] == 6 and fw["frames_common"] == 6
+    half = tmp_path / "half.json"
+    assert main(["labels", str(ref), str(other), "--span", "0:0.5", "--within", str(short), "policy.horizon=2",
+                 "--json", str(half)]) == 0
+    assert json.loads(half.read_text())["frames_reference"] == 3       # the first half of the one shared video
     capsys.readouterr()
     for bad, says in ((["labels", str(ref), str(tmp_path / "missing")], "missing"),
                       (["labels", str(ref), str(other), "policy.no_such_key=1"], "no_such_key"),
+                      (["labels", str(ref), str(other), "--span", "0.5:0.2"], "0 <= A < B"),
                       (["labels", str(ref), str(other), "--json", str(tmp_path / "a")], "is a folder")):
         assert main(bad) == 1
         err = capsys.readouterr().err

@@ -108,6 +108,9 @@ def test_policy_fit_reproduces_the_stages_validation(trained, tmp_path):
         policy_fit(ckpt, other)
     assert main(["policy", str(ckpt), str(labels), "--train-frames", "4", "--json", str(tmp_path / "f.json")]) == 0
     assert json.loads((tmp_path / "f.json").read_text())["train/frames"] == 4
+    half = policy_fit(ckpt, labels, max_train_frames=0, span=(0.0, 0.5))       # the first half of each demo
+    full = policy_fit(ckpt, labels, max_train_frames=0)
+    assert 0 < half["val/frames"] < full["val/frames"] and 0 < half["train/frames"] < full["train/frames"]
 
 
 def test_bad_checkpoint_and_missing_labels_name_the_file(tmp_path):

@@ -14,6 +14,10 @@ questions come up when a policy does not do a task, and each has a command:
   held-out ones? :func:`policy_fit` reruns the training's validation (``policy.train.validate``) on its own
   train / val split (rebuilt from the labels it was trained on, checked against the checkpoint).
 
+Both take ``--span A:B``: only the frames in that part of each demo (fractions of its labeled frames; e.g.
+``0:0.5`` is the first half, where the track demo lifts the pen and carries it to the cable), to tell which phase
+of a skill the labels or the policy get wrong.
+
 Both print ``name: value unit`` lines and, with ``--json``, write the figures to a file.
 """
 from __future__ import annotations
@@ -63,6 +67,31 @@ def frame_twists(fs: FrameSet, batch_size: int = 256) -> dict[str, np.ndarray]:
         out["pixels"].append(w.sum(1).numpy())
     shapes = {"tilt_deg": (0, 3), "translation_mm": (0, 3)}
     return {k: np.concatenate(v) if v else np.zeros(shapes.get(k, (0,))) for k, v in out.items()}
+
+
+def span_mask(fs: FrameSet, span: tuple[float, float]) -> np.ndarray:
+    """(N,) bool: the frames within ``span = (lo, hi)`` of their demo, as fractions of its labeled frames: frame
+    ``i`` of ``n`` (in frame order) stands at its middle, ``(i + 0.5) / n``, and is kept when that lies in
+    ``[lo, hi)``."""
+    lo, hi = span
+    if not 0.0 <= lo < hi:
+        raise ValueError(f"span {lo}:{hi}: must be 0 <= A < B (fractions of each demo, e.g. 0:0.5)")
+    keep = np.zeros(len(fs), bool)
+    for v in np.unique(fs.video):
+        idx = np.flatnonzero(fs.video == v)
+        idx = idx[np.argsort(fs.frame[idx], kind="stable")]
+        pos = (np.arange(idx.size) + 0.5) / idx.size
+        keep[idx] = (pos >= lo) & (pos < hi)
+    return keep
+
+
+def parse_span(text: str) -> tuple[float, float]:
+    """``"A:B"`` -> ``(A, B)`` for :func:`span_mask`, which checks the range (argparse type)."""
+    try:
+        lo, hi = (float(x) for x in text.split(":"))
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r}: expected A:B, two fractions of each demo (e.g. 0:0.5)")
+    return lo, hi
 
 
 def _frame_keys(fs: FrameSet) -> list[tuple[str, int]]:
@@ -134,12 +163,13 @@ def compare_labels(ref: FrameSet, other: FrameSet, frames: set[tuple[str, int]] 
 
 
 def policy_fit(checkpoint: str | Path, labels_dir: str | Path, max_train_frames: int = 600,
-               batch_size: int = 0) -> dict[str, float]:
+               batch_size: int = 0, span: tuple[float, float] | None = None) -> dict[str, float]:
     """A trained policy's validation figures (``policy.train.validate``: motion EPE, direction cosine, yaw gain /
     error on the turning frames, ...) on ``max_train_frames`` evenly spaced frames of its own training split
     (``train/...``, unaugmented) and on every frame of its validation split (``val/...``; the training run itself
     validates on at most ``policy.train.val_max_frames``). ``batch_size`` 0 = the training's
-    ``val_batch_size`` (a diffusion head draws its noise per batch).
+    ``val_batch_size`` (a diffusion head draws its noise per batch). ``span``: only the frames in that part of
+    each demo (:func:`span_mask`), on both splits.
 
     ``labels_dir`` must hold the labels the policy was trained on: its manifest's hash (videos, stride, labeler;
     not the label content) is checked against the checkpoint's, and the split rebuilt from the checkpoint's seed
@@ -163,6 +193,8 @@ def policy_fit(checkpoint: str | Path, labels_dir: str | Path, max_train_frames:
     train_fs, val_fs, _ = load_framesets(policy.cfg, root, seed)
     if "val_videos" in meta and list(val_fs.names) != list(meta["val_videos"]):
         raise ValueError(f"{root}: the validation split rebuilt with seed {seed} is not the checkpoint's")
+    if span is not None:
+        train_fs, val_fs = (fs.subset(span_mask(fs, span)) for fs in (train_fs, val_fs))
     out: dict[str, float] = {}
     for split, fs, idx in (("train", train_fs, evenly_spaced(len(train_fs), max_train_frames)),
                            ("val", val_fs, np.arange(len(val_fs)))):
@@ -207,6 +239,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     pol.add_argument("labels", help="the labels folder it was trained on")
     pol.add_argument("--train-frames", type=int, default=600, help="evenly spaced training frames (default 600)")
     for sp in (lab, pol):
+        sp.add_argument("--span", type=parse_span, metavar="A:B",
+                        help="only the frames in this part of each demo (fractions of its labeled frames, e.g. 0:0.5 "
+                             "the first half)")
         sp.add_argument("--json", help="also write the figures to this JSON file")
     args, extra = p.parse_known_args(argv)
     if args.cmd == "labels":  # overrides may also follow --within / --without
@@ -216,7 +251,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         p.error(f"unrecognized arguments: {' '.join(extra)}")
     try:
         figures = _labels(args) if args.cmd == "labels" else policy_fit(args.checkpoint, args.labels,
-                                                                       args.train_frames)
+                                                                       args.train_frames, span=args.span)
         if args.json:
             from motionfield.io import save_json
 
@@ -246,8 +281,8 @@ def _labels(args: argparse.Namespace) -> dict[str, float]:
                              "(the horizons would differ)")
         sets.append(build_frameset(videos, pcfg, stride))
     frames = None
-    if args.within or args.without:
-        frames = set(_frame_keys(sets[0]))
+    if args.within or args.without or args.span:
+        frames = set(_frame_keys(sets[0] if args.span is None else sets[0].subset(span_mask(sets[0], args.span))))
         for fs in sets[2:2 + len(args.within)]:
             frames &= set(_frame_keys(fs))
         for fs in sets[2 + len(args.within):]:

@@ -83,6 +83,18 @@ def test_compare_labels_finds_the_gain_and_sign(frames2):
     assert part["speed_reference_mm"] == pytest.approx(speed[keep].mean())
     assert part["yaw_missing_deg"] == pytest.approx(np.abs(tw["yaw_deg"][~keep]).mean())
     assert np.isnan(same["speed_missing_mm"]) and np.isnan(same["yaw_missing_deg"])
+    # a world's up tilted off the optical axis, and another set whose motion lacks its part along up: no lift,
+    # the same carry
+    up = np.array([0.0, -0.6, 0.8])
+    tilted = dataclasses.replace(frames, up=np.tile(up, (len(frames), 1)))
+    field = tilted.field.copy()
+    field[:, 1:] -= np.einsum("nchw,c->nhw", field[:, 1:], up)[:, None] * up[None, :, None, None]
+    flat = compare_labels(tilted, dataclasses.replace(tilted, field=field))
+    assert flat["translation_gain_vertical"] == pytest.approx(0.0, abs=1e-6)
+    assert flat["translation_gain_horizontal"] == pytest.approx(1.0) and 0 < flat["translation_gain"] < 1
+    itself = compare_labels(tilted, tilted)
+    assert itself["translation_gain_vertical"] == pytest.approx(1.0) == itself["translation_gain_horizontal"]
+    assert np.isnan(same["translation_gain_vertical"])            # the videos' up: motion in the image plane only
     other = dataclasses.replace(frames, names=["x", "y", "z"])
     with pytest.raises(ValueError, match="share no frame"):
         compare_labels(frames, other)

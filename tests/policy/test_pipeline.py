@@ -103,6 +103,9 @@ def test_policy_fit_reproduces_the_stages_validation(trained, tmp_path):
     val = {k: v for k, v in metrics["gaussian"].items() if k.startswith("val/") and k != "val/videos"}
     assert {k: fit[k] for k in val} == pytest.approx(val, rel=1e-4)
     assert fit["train/frames"] == 10 and fit["val/yawing_frames"] > 0 and "train/yaw_gain" in fit
+    assert fit["val/rigid_speed_reference_mm"] > 0 and -1 < fit["val/rigid_translation_gain"] < 2   # one-step fit
+    assert np.isfinite([fit[f"{sp}/rigid_{k}"] for sp in ("train", "val") for k in ("translation_err_mm",
+                        "translation_gain_horizontal", "tilt_err_deg")]).all()
     other = fake.write_dataset(tmp_path, TASK, LABELER, videos=6, frames=8)
     with pytest.raises(ValueError, match="not the labels"):
         policy_fit(ckpt, other)

@@ -23,6 +23,7 @@ Both print ``name: value unit`` lines and, with ``--json``, write the figures to
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import sys
 from pathlib import Path
 from typing import Any, Sequence
@@ -114,7 +115,9 @@ def compare_labels(ref: FrameSet, other: FrameSet, frames: set[tuple[str, int]] 
     > :data:`YAWING_DEG`): ``turning_frames``, ``yaw_gain`` (least squares), ``yaw_sign_agreement``; on every common
     frame: ``yaw_err_deg`` (mean |difference|), ``yaw_reference_deg`` (mean |yaw|), ``tilt_err_deg`` (mean norm
     of the tilt difference), ``tilt_reference_deg`` / ``tilt_other_deg`` (mean tilt norm), ``translation_err_mm``
-    (mean / ``_median``), ``translation_gain``, ``pixels_reference`` / ``pixels_other`` (mean labeled pixels);
+    (mean / ``_median``), ``translation_gain`` and its parts along the world's vertical and across it
+    (``translation_gain_vertical`` / ``_horizontal``: a lift against a carry), ``pixels_reference`` /
+    ``pixels_other`` (mean labeled pixels);
     ``still_yaw_deg``: the other's mean |yaw| on the reference's still frames (|yaw| < :data:`STILL_DEG`).
     What the other leaves out (frames it does not label, e.g. the direct method's when too few tracks survive the
     horizon): ``missing_frames``, ``missing_turning_frames``, and the reference's own motion on them against the
@@ -136,6 +139,8 @@ def compare_labels(ref: FrameSet, other: FrameSet, frames: set[tuple[str, int]] 
     yr, yo = tr["yaw_deg"][a], to["yaw_deg"][b]
     Tr, To = tr["tilt_deg"][a], to["tilt_deg"][b]
     vr, vo = tr["translation_mm"][a], to["translation_mm"][b]
+    up = ref.up[a]
+    zr, zo = (np.sum(v * up, axis=1, keepdims=True) * up for v in (vr, vo))     # along the vertical
     turning, still = np.abs(yr) > YAWING_DEG, np.abs(yr) < STILL_DEG
     dv = np.linalg.norm(vr - vo, axis=1)
     nan = float("nan")
@@ -154,6 +159,8 @@ def compare_labels(ref: FrameSet, other: FrameSet, frames: set[tuple[str, int]] 
         "tilt_other_deg": float(np.linalg.norm(To, axis=1).mean()),
         "translation_err_mm": float(dv.mean()), "translation_err_median_mm": float(np.median(dv)),
         "translation_gain": _gain(vr.ravel(), vo.ravel()),
+        "translation_gain_vertical": _gain(zr.ravel(), zo.ravel()),
+        "translation_gain_horizontal": _gain((vr - zr).ravel(), (vo - zo).ravel()),
         "pixels_reference": float(tr["pixels"][a].mean()), "pixels_other": float(to["pixels"][b].mean()),
         "missing_frames": float(gone.size), "missing_turning_frames": float((yaw_gone > YAWING_DEG).sum()),
         "speed_reference_mm": float(np.linalg.norm(vr, axis=1).mean()),
@@ -170,6 +177,11 @@ def policy_fit(checkpoint: str | Path, labels_dir: str | Path, max_train_frames:
     validates on at most ``policy.train.val_max_frames``). ``batch_size`` 0 = the training's
     ``val_batch_size`` (a diffusion head draws its noise per batch). ``span``: only the frames in that part of
     each demo (:func:`span_mask`), on both splits.
+
+    Besides the validation's figures, ``{split}/rigid_*``: the rigid motion of the predicted field against the
+    labels' (:func:`compare_labels` with the labels as the reference and the prediction, at the labels' depth, as
+    the other): ``translation_gain`` (and ``_vertical`` / ``_horizontal``), ``translation_err_mm``,
+    ``speed_reference_mm`` (the labels'), ``tilt_err_deg``, ``tilt_reference_deg`` / ``tilt_other_deg``.
 
     ``labels_dir`` must hold the labels the policy was trained on: its manifest's hash (videos, stride, labeler;
     not the label content) is checked against the checkpoint's, and the split rebuilt from the checkpoint's seed
@@ -201,10 +213,19 @@ def policy_fit(checkpoint: str | Path, labels_dir: str | Path, max_train_frames:
         if len(idx) == 0:
             continue
         batcher = FrameBatcher(fs, policy.cfg.intrinsics_map, policy.norm.f_ref)
-        metrics, _ = validate(policy.model, batcher, idx, batch_size, seed)
+        metrics, pred = validate(policy.model, batcher, idx, batch_size, seed)
         out.update({f"{split}/{k.split('/', 1)[1]}": v for k, v in metrics.items()})
+        sub = fs.subset(idx)
+        field = sub.field.copy()
+        field[:, 1:] = pred[:, 1:]                        # the predicted motion at the labels' depth
+        rigid = compare_labels(sub, dataclasses.replace(sub, field=field))
+        out.update({f"{split}/rigid_{k}": rigid[k] for k in _RIGID_KEYS})
     return out
 
+
+#: :func:`compare_labels` figures :func:`policy_fit` reports for the predicted motion against the labels'
+_RIGID_KEYS = ("translation_gain", "translation_gain_vertical", "translation_gain_horizontal", "translation_err_mm",
+               "speed_reference_mm", "tilt_err_deg", "tilt_reference_deg", "tilt_other_deg")
 
 _UNITS = {"_deg": "deg", "_mm": "mm", "frames": "frames", "pixels": "px"}
 

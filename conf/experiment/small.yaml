@@ -27,7 +27,10 @@ policy:
     vertical_unit_deg: 5.0
     tilt: false                   # 4-DoF: translation + yaw; the labels' tilt noise stops the turn (README)
   task_overrides:
-    track: [rigid.tilt=true]      # the pen pitches 40-60 deg
+    # the pen pitches 40-60 deg; at the 0.5-deg unit its 15 deg per prediction (31 units) drowns the carry to
+    # the cable in the twist loss (1.6 units): session 19, oracle labels, 5-deg unit 3/20 and the tip on the cable
+    # in 19/20 episodes, against 0/20 and 2/20
+    track: [rigid.tilt=true, rigid.rotation_unit_deg=5.0]
   train:
     turn_oversample: 4
   loss:

@@ -84,12 +84,15 @@ def test_task_overrides_are_checked_at_load():
         "push": ["horizon=2"]}
 
 
-def test_small_preset_keeps_the_tilt_on_track_only():
+def test_small_preset_keeps_the_tilt_on_track_only_in_its_own_unit():
     from dataclasses import replace
 
     p = load(preset="small").policy
     tilt = {t: replace(p, task=t).effective().rigid.tilt for t in ("rotate", "track", "push", "wrench", "insert")}
     assert tilt == {"rotate": False, "track": True, "push": False, "wrench": False, "insert": False}
+    # the pen's pitch counts in the yaw's 5-deg unit, not the 0.5 deg that keeps the other tasks' tilt noise out
+    unit = {t: replace(p, task=t).effective().rigid.rotation_unit_deg for t in ("rotate", "track")}
+    assert unit == {"rotate": 0.5, "track": 5.0}
     assert replace(p, task="wrench").effective().train_augment().mirror_prob == 0.0
     assert replace(p, task="push").effective().train_augment().mirror_prob == 0.5
 

@@ -131,8 +131,9 @@ def test_span_keeps_that_part_of_each_demo(frames):
         on = fs.video == v
         assert sorted(fs.frame[on & first]) == sorted(fs.frame[on])[:3]
     assert span_mask(fs, (0.0, 2.0)).all() and span_mask(fs, (0.9, 1.0)).sum() == 3      # each video's last frame
-    with pytest.raises(ValueError, match="0 <= A < B"):
-        span_mask(fs, (0.5, 0.5))
+    for bad in ((0.5, 0.5), (1.0, 2.0), (-0.1, 0.5)):
+        with pytest.raises(ValueError, match="0 <= A < B and A < 1"):
+            span_mask(fs, bad)
 
 
 def test_labels_command(tmp_path, capsys):
@@ -157,9 +158,12 @@ def test_labels_command(tmp_path, capsys):
     capsys.readouterr()
     for bad, says in ((["labels", str(ref), str(tmp_path / "missing")], "missing"),
                       (["labels", str(ref), str(other), "policy.no_such_key=1"], "no_such_key"),
-                      (["labels", str(ref), str(other), "--span", "0.5:0.2"], "0 <= A < B"),
                       (["labels", str(ref), str(other), "--json", str(tmp_path / "a")], "is a folder")):
         assert main(bad) == 1
         err = capsys.readouterr().err
         assert says in err and "Traceback" not in err and len(err.strip().splitlines()) == 1
     assert ref.is_dir() and any(ref.iterdir())                     # the folder named by --json is untouched
+    for span in ("0.5:0.2", "1:2", "half"):                         # refused as the arguments are read
+        with pytest.raises(SystemExit):
+            main(["labels", str(ref), str(other), "--span", span])
+        assert "expected A:B, two fractions of each demo with 0 <= A < B and A < 1" in capsys.readouterr().err

@@ -103,17 +103,42 @@ def test_policy_fit_reproduces_the_stages_validation(trained, tmp_path):
     val = {k: v for k, v in metrics["gaussian"].items() if k.startswith("val/") and k != "val/videos"}
     assert {k: fit[k] for k in val} == pytest.approx(val, rel=1e-4)
     assert fit["train/frames"] == 10 and fit["val/yawing_frames"] > 0 and "train/yaw_gain" in fit
-    assert fit["val/rigid_speed_reference_mm"] > 0 and -1 < fit["val/rigid_translation_gain"] < 2   # one-step fit
-    assert np.isfinite([fit[f"{sp}/rigid_{k}"] for sp in ("train", "val") for k in ("translation_err_mm",
-                        "translation_gain_horizontal", "tilt_err_deg")]).all()
+    assert fit["val/rigid_speed_reference_mm"] > 0 and np.isfinite(fit["val/rigid_translation_gain"])
     other = fake.write_dataset(tmp_path, TASK, LABELER, videos=6, frames=8)
     with pytest.raises(ValueError, match="not the labels"):
         policy_fit(ckpt, other)
     assert main(["policy", str(ckpt), str(labels), "--train-frames", "4", "--json", str(tmp_path / "f.json")]) == 0
     assert json.loads((tmp_path / "f.json").read_text())["train/frames"] == 4
-    half = policy_fit(ckpt, labels, max_train_frames=0, span=(0.0, 0.5))       # the first half of each demo
-    full = policy_fit(ckpt, labels, max_train_frames=0)
+    assert main(["policy", str(ckpt), str(labels), "--span", "0:0.5", "--json", str(tmp_path / "h.json")]) == 0
+    half, full = json.loads((tmp_path / "h.json").read_text()), policy_fit(ckpt, labels, max_train_frames=0)
     assert 0 < half["val/frames"] < full["val/frames"] and 0 < half["train/frames"] < full["train/frames"]
+
+
+def test_policy_fit_compares_the_predicted_rigid_motion_with_the_labels(trained, monkeypatch):
+    """A policy that predicted its labels exactly would get gain 1 and no error, on the frames it is asked
+    about (the predictions must line up with the labels frame by frame); one that predicts no motion, gain 0."""
+    from motionfield.policy import diagnostics, train
+
+    root, _ = trained
+    ckpt = root / "models" / "policy" / TASK / LABELER / "gaussian-full"
+    labels = root / "data" / "labels" / TASK / LABELER
+
+    def labels_as_prediction(scale):
+        def fake(model, batcher, idx, batch_size, seed):
+            return {"val/frames": float(len(idx))}, batcher.fs.field[idx] * np.array([1, scale, scale, scale],
+                                                                                       np.float32)[:, None, None]
+        return fake
+
+    monkeypatch.setattr(train, "validate", labels_as_prediction(1.0))
+    exact = diagnostics.policy_fit(ckpt, labels, max_train_frames=7)
+    monkeypatch.setattr(train, "validate", labels_as_prediction(0.0))
+    still = diagnostics.policy_fit(ckpt, labels, max_train_frames=7)
+    for split in ("train", "val"):
+        assert exact[f"{split}/rigid_translation_gain"] == pytest.approx(1.0)
+        assert exact[f"{split}/rigid_translation_err_mm"] == pytest.approx(0.0, abs=1e-6)
+        assert exact[f"{split}/rigid_tilt_err_deg"] == pytest.approx(0.0, abs=1e-6)
+        assert still[f"{split}/rigid_translation_gain"] == pytest.approx(0.0, abs=1e-9)
+        assert still[f"{split}/rigid_translation_err_mm"] == pytest.approx(exact[f"{split}/rigid_speed_reference_mm"])
 
 
 def test_bad_checkpoint_and_missing_labels_name_the_file(tmp_path):

@@ -71,12 +71,10 @@ def frame_twists(fs: FrameSet, batch_size: int = 256) -> dict[str, np.ndarray]:
 
 
 def span_mask(fs: FrameSet, span: tuple[float, float]) -> np.ndarray:
-    """(N,) bool: the frames within ``span = (lo, hi)`` of their demo, as fractions of its labeled frames: frame
-    ``i`` of ``n`` (in frame order) stands at its middle, ``(i + 0.5) / n``, and is kept when that lies in
-    ``[lo, hi)``."""
-    lo, hi = span
-    if not 0.0 <= lo < hi:
-        raise ValueError(f"span {lo}:{hi}: must be 0 <= A < B (fractions of each demo, e.g. 0:0.5)")
+    """(N,) bool: the frames within ``span = (lo, hi)`` of their demo, as fractions of its frames in ``fs`` (those
+    the policy trains on: labeled, after the horizon): frame ``i`` of ``n`` (in frame order) counts at
+    ``(i + 0.5) / n`` and is kept when that lies in ``[lo, hi)``."""
+    lo, hi = _check_span(*span)
     keep = np.zeros(len(fs), bool)
     for v in np.unique(fs.video):
         idx = np.flatnonzero(fs.video == v)
@@ -86,13 +84,19 @@ def span_mask(fs: FrameSet, span: tuple[float, float]) -> np.ndarray:
     return keep
 
 
-def parse_span(text: str) -> tuple[float, float]:
-    """``"A:B"`` -> ``(A, B)`` for :func:`span_mask`, which checks the range (argparse type)."""
-    try:
-        lo, hi = (float(x) for x in text.split(":"))
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"{text!r}: expected A:B, two fractions of each demo (e.g. 0:0.5)")
+def _check_span(lo: float, hi: float) -> tuple[float, float]:
+    if not 0.0 <= lo < min(hi, 1.0):
+        raise ValueError(f"--span {lo}:{hi}: must be 0 <= A < B and A < 1 (fractions of each demo, e.g. 0:0.5)")
     return lo, hi
+
+
+def parse_span(text: str) -> tuple[float, float]:
+    """``"A:B"`` -> ``(A, B)`` for :func:`span_mask` (argparse type: a bad span fails before anything loads)."""
+    try:
+        return _check_span(*(float(x) for x in text.split(":")))
+    except (ValueError, TypeError) as err:
+        raise argparse.ArgumentTypeError(f"{text!r}: expected A:B, two fractions of each demo with 0 <= A < B and "
+                                         f"A < 1, e.g. 0:0.5 ({err})")
 
 
 def _frame_keys(fs: FrameSet) -> list[tuple[str, int]]:
@@ -116,7 +120,9 @@ def compare_labels(ref: FrameSet, other: FrameSet, frames: set[tuple[str, int]] 
     frame: ``yaw_err_deg`` (mean |difference|), ``yaw_reference_deg`` (mean |yaw|), ``tilt_err_deg`` (mean norm
     of the tilt difference), ``tilt_reference_deg`` / ``tilt_other_deg`` (mean tilt norm), ``translation_err_mm``
     (mean / ``_median``), ``translation_gain`` and its parts along the world's vertical and across it
-    (``translation_gain_vertical`` / ``_horizontal``: a lift against a carry), ``pixels_reference`` /
+    (``translation_gain_vertical`` / ``_horizontal``: a lift against a carry; the vertical is ``ref.up``, the
+    optical axis for videos without a camera pose, and a gain is NaN where the reference has no such motion),
+    ``pixels_reference`` /
     ``pixels_other`` (mean labeled pixels);
     ``still_yaw_deg``: the other's mean |yaw| on the reference's still frames (|yaw| < :data:`STILL_DEG`).
     What the other leaves out (frames it does not label, e.g. the direct method's when too few tracks survive the
@@ -128,7 +134,7 @@ def compare_labels(ref: FrameSet, other: FrameSet, frames: set[tuple[str, int]] 
     if frames is not None:
         ref = ref.subset(np.asarray([k in frames for k in _frame_keys(ref)], bool))
         if not len(ref):
-            raise ValueError("no reference frame is in the frames asked for (--within / --without)")
+            raise ValueError("no reference frame is in the frames asked for (--within / --without / --span)")
     tr, to = frame_twists(ref), frame_twists(other)
     kr, ko = _frame_keys(ref), _frame_keys(other)
     io = {k: i for i, k in enumerate(ko)}
@@ -207,6 +213,8 @@ def policy_fit(checkpoint: str | Path, labels_dir: str | Path, max_train_frames:
         raise ValueError(f"{root}: the validation split rebuilt with seed {seed} is not the checkpoint's")
     if span is not None:
         train_fs, val_fs = (fs.subset(span_mask(fs, span)) for fs in (train_fs, val_fs))
+        if not len(train_fs) + len(val_fs):
+            raise ValueError(f"{root}: no frame in --span {span[0]}:{span[1]}")
     out: dict[str, float] = {}
     for split, fs, idx in (("train", train_fs, evenly_spaced(len(train_fs), max_train_frames)),
                            ("val", val_fs, np.arange(len(val_fs)))):
@@ -261,8 +269,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     pol.add_argument("--train-frames", type=int, default=600, help="evenly spaced training frames (default 600)")
     for sp in (lab, pol):
         sp.add_argument("--span", type=parse_span, metavar="A:B",
-                        help="only the frames in this part of each demo (fractions of its labeled frames, e.g. 0:0.5 "
-                             "the first half)")
+                        help="only the frames in this part of each demo (fractions of its frames the policy sees: "
+                             "labeled, after the horizon; for labels, the reference's), e.g. 0:0.5 the first half")
         sp.add_argument("--json", help="also write the figures to this JSON file")
     args, extra = p.parse_known_args(argv)
     if args.cmd == "labels":  # overrides may also follow --within / --without

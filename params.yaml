@@ -761,7 +761,9 @@ policy:
     - diffusion.masked_noise=false
     no_mask_aug:
     - augment.mask=false
-  task_overrides: {}
+  task_overrides:
+    track:
+    - rigid.rotation_unit_deg=5.0
   labels_dir: data/labels
   out_dir: models/policy
   resume_dir: models/policy_resume

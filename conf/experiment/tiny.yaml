@@ -67,4 +67,3 @@ policy:                   # = conf/policy/default.yaml: 48x64 crop view, 8-base 
     steps: 600
   task_overrides:         # the pen's 40-60-deg pitch in 5-deg units, or it outweighs the carry to the cable in the
     track: [rigid.rotation_unit_deg=5.0]   # twist loss (session 19, small preset; the README's "Output")
-

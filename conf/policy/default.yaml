@@ -10,8 +10,8 @@ variants:                       # the paper's ablations (sec. 5.2): dotted overr
   no_mask_aug:
   - augment.mask=false
 task_overrides: {}              # task -> dotted overrides for that task only, applied before the variant's
-                                # (small preset: {track: [rigid.tilt=true, rigid.rotation_unit_deg=5.0]}, the pen
-                                # pitches; the others stay upright)
+                                # (tiny: {track: [rigid.rotation_unit_deg=5.0]}; small: {track: [rigid.tilt=true,
+                                # rigid.rotation_unit_deg=5.0]}: the pen pitches, the others stay upright)
 labels_dir: data/labels         # reads <labels_dir>/<task>/<labeler>/
 out_dir: models/policy          # writes <out_dir>/<task>/<labeler>/<head>[-<variant>]/{policy.pt,metrics.json}
 resume_dir: models/policy_resume

@@ -154,6 +154,14 @@ def test_eval_estimator_stage_writes_metrics_plots_and_ablation(tmp_path):
     assert set(floor) == {"nearest", "bilinear"}
     # exact tracks on clean depth: only the lookup is left, and the bilinear one reads the plane exactly
     assert floor["bilinear"]["translation_mse"] <= floor["nearest"]["translation_mse"] + 1e-9
+    # like for like: the direct method with the estimator labeler's (bilinear) lookup, on both track sets
+    same, ex = w["decomposition"]["same_lookup"], w["decomposition"]["exact_tracks"]
+    assert set(same) == {"tracker", "exact_tracks"}
+    assert same["tracker"]["direct"]["translation_mse"] == pytest.approx(lk["direct_bilinear"]["translation_mse"])
+    assert same["tracker"]["translation_mse_reduction"] == pytest.approx(
+        1 - w["estimator"]["translation_mse"] / lk["direct_bilinear"]["translation_mse"])
+    assert same["exact_tracks"]["translation_mse_reduction"] == pytest.approx(
+        1 - ex["estimator"]["translation_mse"] / same["exact_tracks"]["direct"]["translation_mse"])
     # the plate's exact tracks + the clean-ish synthetic depth: direct is near exact
     assert w["decomposition"]["exact_tracks"]["direct"]["translation_mse"] <= w["direct"]["translation_mse"] + 1e-9
     assert w["estimator"]["field_epe_mm"] > 0 and w["direct"]["depth_err_mm"] >= 0

@@ -55,7 +55,9 @@ def _write_synthetic(root):
     save_json(root / "metrics" / "estimator.json", {"waving": {
         "direct": {"translation_mse": 4e-5, "rotation_fro": 0.08},
         "estimator": {"translation_mse": 1.5e-5, "rotation_fro": 0.05}, "translation_mse_reduction": 0.625,
-        "translation_mse_reduction_ci95": {"lo": 0.41, "hi": 0.73}},
+        "translation_mse_reduction_ci95": {"lo": 0.41, "hi": 0.73},
+        "decomposition": {"same_lookup": {"tracker": {"translation_mse_reduction": -0.06},
+                                          "exact_tracks": {"translation_mse_reduction": 0.02}}}},
         "synthetic": {"estimator": {"motion_epe_mm": 1.2}}})
 
 
@@ -86,6 +88,7 @@ def test_report_renders_tables_plots_and_dvc_metrics(tmp_path):
     assert "**mean over tasks**" in md
     assert "| label of no_mask_aug | **30%**" in md       # Table 2 row, pooled over wrench + insert
     assert "Translation MSE reduction vs direct: **62%**, 95% interval 41% to 73% over the videos" in md
+    assert "(like for like): -6% with the tracker's tracks, 2% with the simulator's exact tracks." in md
     # where the episodes end: rotate / direct has 1 success of 5, so the median yaw error is a failure's
     row = next(r for r in md.splitlines() if r.startswith("| rotate | label of direct | yaw_err_deg"))
     assert float(row.split("yaw_err_deg ")[1].split(" ")[0]) >= 40

@@ -426,9 +426,11 @@ def error_decomposition(labelers: dict[str, Labeler], waving: list[WavingVideo],
     in the object's own frame, and both together; headline figures and the reduction of each; the direct
     method with the tracker's error in its pixels only or in its depth lookup only (:func:`depth_lookup_split`);
     the estimator's motion base alone (``estimator_base_only``: the network's residual switched off, LK and exact
-    tracks; what the network adds over its classical base); and the depth lookup itself (``depth_lookup``): the direct method with the other lookup on the same tracks
-    (the estimator labeler reads dz bilinear, the direct one nearest: how much of the gap is the lookup, not the
-    model) and each lookup's floor (:func:`lookup_floor`).
+    tracks; what the network adds over its classical base); the depth lookup itself (``depth_lookup``): the
+    direct method with the other lookup on the same tracks (the estimator labeler reads dz bilinear, the direct
+    one nearest: how much of the gap is the lookup, not the model) and each lookup's floor (:func:`lookup_floor`);
+    and the like-for-like comparison (``same_lookup``): the direct method reading depth as the estimator labeler
+    does, with the tracker's and the exact tracks, and the estimator's reduction against it.
 
     ``tracked``: each method's records with the tracker's tracks, with the object-frame error
     (``extra_frames=(wc.object,)``); only the exact-tracks pass labels the waving set again. ``labelers["direct"]``
@@ -465,11 +467,20 @@ def error_decomposition(labelers: dict[str, Labeler], waving: list[WavingVideo],
                                   depth_lookup_split(waving, wc, fc, seed, dcfg).items()}
     other = "bilinear" if dcfg.depth_lookup == "nearest" else "nearest"
     swapped = DirectLabeler(dataclasses.replace(dcfg, depth_lookup=other))
+    swapped_rec = waving_records(swapped, waving, wc, fc, seed)[0]
     out["depth_lookup"] = {
-        f"direct_{other}": row(waving_records(swapped, waving, wc, fc, seed)[0]),
+        f"direct_{other}": row(swapped_rec),
         "exact_tracks_clean_depth": {name: row(recs) for name, recs in
                                      lookup_floor(waving, wc, fc, seed, dcfg.max_abs_dz,
                                                   dcfg.depth_edge_tol_m).items()}}
+    # like for like: the direct method reading depth as the estimator labeler does, on both track sets
+    if labelers["estimator"].cfg.depth_lookup == dcfg.depth_lookup:
+        same_rec = {"tracker": tracked["direct"], "exact_tracks": exact_rec["direct"]}
+    else:                                   # two lookups: the estimator's is the other one
+        same_rec = {"tracker": swapped_rec, "exact_tracks": waving_records(swapped, exact, wc, fc, seed)[0]}
+    est_rec = {"tracker": tracked["estimator"], "exact_tracks": exact_rec["estimator"]}
+    out["same_lookup"] = {name: {"direct": row(same_rec[name]), "translation_mse_reduction": reduction(
+        row(est_rec[name])["translation_mse"], row(same_rec[name])["translation_mse"])} for name in same_rec}
     return out
 
 

@@ -216,6 +216,11 @@ def estimator_section(est: dict[str, Any] | None, path: str) -> list[str]:
             ci = (f", 95% interval {_pct(lo)} to {_pct(hi)} over the videos"
                   if lo is not None and hi is not None and np.isfinite([lo, hi]).all() else "")
             lines += ["", f"Translation MSE reduction vs direct: **{_pct(red)}**{ci} (paper claim: > 50%)."]
+        same = [(what, flat.get(f"waving.decomposition.same_lookup.{k}.translation_mse_reduction"))
+                for what, k in (("the tracker's tracks", "tracker"), ("the simulator's exact tracks", "exact_tracks"))]
+        if any(v is not None for _, v in same):
+            lines += ["", "Against a direct method that reads the depth as the estimator labeler does (like for like): "
+                      + ", ".join(f"{_pct(v)} with {what}" for what, v in same if v is not None) + "."]
         lines.append("")
     syn = sorted({k.split(".", 2)[2] for k in flat if k.startswith(("synthetic.direct.", "synthetic.estimator."))
                   and k.count(".") == 2})

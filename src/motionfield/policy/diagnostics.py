@@ -14,9 +14,9 @@ questions come up when a policy does not do a task, and each has a command:
   held-out ones? :func:`policy_fit` reruns the training's validation (``policy.train.validate``) on its own
   train / val split (rebuilt from the labels it was trained on, checked against the checkpoint).
 
-Both take ``--span A:B``: only the frames in that part of each demo (fractions of its labeled frames; e.g.
-``0:0.5`` is the first half, where the track demo lifts the pen and carries it to the cable), to tell which phase
-of a skill the labels or the policy get wrong.
+Both take ``--span A:B``: only the frames in that part of each demo (fractions of the demo's frames the policy
+sees, each counted at its middle: :func:`span_mask`; e.g. ``0:0.5`` is the first half, where the track demo lifts
+the pen and carries it to the cable), to tell which phase of a skill the labels or the policy get wrong.
 
 Both print ``name: value unit`` lines and, with ``--json``, write the figures to a file.
 """
@@ -122,8 +122,7 @@ def compare_labels(ref: FrameSet, other: FrameSet, frames: set[tuple[str, int]] 
     (mean / ``_median``), ``translation_gain`` and its parts along the world's vertical and across it
     (``translation_gain_vertical`` / ``_horizontal``: a lift against a carry; the vertical is ``ref.up``, the
     optical axis for videos without a camera pose, and a gain is NaN where the reference has no such motion),
-    ``pixels_reference`` /
-    ``pixels_other`` (mean labeled pixels);
+    ``pixels_reference`` / ``pixels_other`` (mean labeled pixels);
     ``still_yaw_deg``: the other's mean |yaw| on the reference's still frames (|yaw| < :data:`STILL_DEG`).
     What the other leaves out (frames it does not label, e.g. the direct method's when too few tracks survive the
     horizon): ``missing_frames``, ``missing_turning_frames``, and the reference's own motion on them against the

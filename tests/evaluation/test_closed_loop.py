@@ -174,6 +174,8 @@ def test_path_reference_locates_progress_and_the_demonstrated_motion():
     T0, T1 = np.eye(4), make_T(so3_exp([0.0, 0.0, 0.5]), [0.2, 0.0, 0.0])
     plan = Plan([Timed(Linear(T0, T1), 2.0)])
     ref = PathReference(plan, fps=10.0)
+    for t in (0.4, 0.8):                                    # the look-ahead: 0.5 s per call
+        ref.locate(plan.pose(t))
     assert ref.locate(plan.pose(1.0)) == pytest.approx(1.0, abs=0.011)
     assert ref.progress == pytest.approx(0.5, abs=0.01)
     off = plan.pose(1.0).copy()
@@ -183,6 +185,44 @@ def test_path_reference_locates_progress_and_the_demonstrated_motion():
     M = ref.demonstrated_motion()  # from the pose last located
     np.testing.assert_allclose(M @ plan.pose(1.0), plan.pose(1.1), atol=1e-9)
     assert ref.locate(T0) >= 1.0 - ref.backtrack - 1e-9  # progress does not jump back to the start
+
+
+def test_path_reference_does_not_jump_to_a_turn_end_that_looks_like_its_start():
+    """A 370-deg turn in place (the wrench) ends 10 deg from its start: an unturned object stays at the start."""
+    from motionfield.evaluation.closed_loop import PathReference
+    from motionfield.sim.paths import Linear, Plan, Timed
+
+    yaw = lambda deg: make_T(so3_exp([0.0, 0.0, np.radians(deg)]), [0.1, 0.0, 0.0])
+    plan = Plan([Timed(Linear(yaw(a), yaw(a + 123.33)), 1.0) for a in (0.0, 123.33, 246.67)])
+    ref = PathReference(plan, fps=15.0)
+    for _ in range(40):                                     # turned 10 deg and no further: progress stays put
+        ref.locate(yaw(10.0))
+    assert ref.progress < 0.15
+    for k in range(1, 46):                                  # turned along the path, step by step: it follows
+        ref.locate(plan.pose(k / 15.0))
+    assert ref.progress == pytest.approx(1.0, abs=0.01)
+    unlimited = PathReference(plan, fps=15.0, lookahead_s=10.0)
+    assert unlimited.locate(yaw(10.0)) > 2.9                # without the look-ahead the unturned pose jumps
+
+
+def test_visible_centroid_is_the_mean_of_the_masks_points():
+    from types import SimpleNamespace
+
+    from motionfield.evaluation.closed_loop import visible_centroid
+    from motionfield.geometry import unproject
+
+    K = np.array([[100.0, 0, 15.5], [0, 100.0, 11.5], [0, 0, 1]])
+    depth = np.full((24, 32), 0.5, np.float32)
+    m = np.zeros((24, 32), bool)
+    m[2:6, 20:30] = True
+    pose = make_T(np.eye(3), [0.0, 0.0, 0.4])
+    obs = SimpleNamespace(depth_clean=depth, masks={"object": m}, poses={"object": pose}, K=K)
+    v, u = np.nonzero(m)
+    want = unproject(np.stack([u, v], 1).astype(float), np.full(u.size, 0.5), K).mean(0)
+    np.testing.assert_allclose(visible_centroid(obs, "object"), want, atol=1e-9)
+    assert visible_centroid(obs, "object")[0] > 0.04           # right of the optical axis, not the origin
+    obs.masks["object"] = np.zeros_like(m)
+    np.testing.assert_allclose(visible_centroid(obs, "object"), [0.0, 0.0, 0.4])
 
 
 def test_smoothing_keeps_a_constant_motion_and_damps_alternating_noise():

@@ -155,6 +155,18 @@ def gripper_target(T_bg: np.ndarray, T_bc: np.ndarray, T_o: np.ndarray) -> np.nd
     return conjugate(T_bc, T_o) @ np.asarray(T_bg, np.float64)
 
 
+def visible_centroid(obs: SimObservation, name: str) -> np.ndarray:
+    """Centroid (3,) m, camera frame, of object ``name``'s visible surface (its mask on the clean depth), where
+    :func:`action_agreement` compares motions: an object's frame origin can sit where its motion is a pure turn
+    (the wrench's on the nut's axis). The origin when nothing of it is visible."""
+    m = np.asarray(obs.masks.get(name, np.zeros(obs.depth_clean.shape, bool)), bool) & (obs.depth_clean > 0)
+    if not m.any():
+        return np.asarray(obs.poses[name][:3, 3], np.float64)
+    v, u = np.nonzero(m)
+    return unproject(np.stack([u, v], axis=1).astype(np.float64), obs.depth_clean[v, u].astype(np.float64),
+                     obs.K).mean(axis=0)
+
+
 def action_agreement(T_pred: np.ndarray, T_ref: np.ndarray, centre: np.ndarray) -> tuple[float, float, float]:
     """How a commanded object motion compares with a reference one (both (4,4), camera frame), at the object's
     centre (3,) m: (cosine of the two centre displacements, |pred| / |ref| displacement, rotation angle between
@@ -205,22 +217,26 @@ class PathReference:
 
     plan: ``sim.paths.Plan`` of object poses (base frame); fps: control rate; spacing_s: path sampling;
     rot_weight_m: metres a radian of orientation difference counts as when finding the nearest path pose.
-    Progress is monotone up to ``backtrack_s`` (a path that revisits a pose does not send it back).
+    Each :meth:`locate` searches the path from ``backtrack_s`` behind the progress so far (a path that revisits a
+    pose does not send it back) to ``lookahead_s`` ahead of it (nor forward: the wrench's 370-deg turn ends 10 deg
+    from where it starts, and an unturned nut must not count as the turn done). The loop locates every control
+    step, and a policy moves the object by a fraction of a second of the demonstration per step, so the
+    look-ahead only stops jumps.
     """
 
     def __init__(self, plan: Any, fps: float, spacing_s: float = 0.01, rot_weight_m: float = 0.05,
-                 backtrack_s: float = 0.2):
+                 backtrack_s: float = 0.2, lookahead_s: float = 0.5):
         self.plan, self.dt, self.spacing = plan, 1.0 / float(fps), float(spacing_s)
         n = int(np.ceil(plan.duration / spacing_s)) + 1
         self.times = np.minimum(np.arange(n) * spacing_s, plan.duration)
         poses = np.stack([plan.pose(t) for t in self.times])
         self.P, self.R = poses[:, :3, 3], poses[:, :3, :3]
-        self.rot_weight, self.backtrack = float(rot_weight_m), float(backtrack_s)
+        self.rot_weight, self.backtrack, self.lookahead = float(rot_weight_m), float(backtrack_s), float(lookahead_s)
         self.t = 0.0
 
     def locate(self, T_bo: np.ndarray) -> float:
         """Path time (s) of the path pose nearest to object pose ``T_bo`` (4,4); updates the progress."""
-        ok = self.times >= self.t - self.backtrack
+        ok = (self.times >= self.t - self.backtrack) & (self.times <= self.t + self.lookahead)
         cos = np.clip((np.einsum("nij,ij->n", self.R, T_bo[:3, :3]) - 1.0) / 2.0, -1.0, 1.0)
         d = np.linalg.norm(self.P - T_bo[:3, 3], axis=1) + self.rot_weight * np.arccos(cos)
         self.t = float(self.times[np.flatnonzero(ok)[np.argmin(d[ok])]])
@@ -411,7 +427,7 @@ class ClosedLoop:
         else:
             T_ref = invert(env.T_bc) @ trace.demo.demonstrated_motion() @ env.T_bc
             trace.agreement.append(action_agreement(self.last_motion, T_ref,
-                                                    obs.poses[self.segmenter.object_name][:3, 3]))
+                                                    visible_centroid(obs, self.segmenter.object_name)))
         if record:
             trace.frames.append(self.render_frame(obs, out, step, status))
         t1 = time.perf_counter()

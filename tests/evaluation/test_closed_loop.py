@@ -174,8 +174,6 @@ def test_path_reference_locates_progress_and_the_demonstrated_motion():
     T0, T1 = np.eye(4), make_T(so3_exp([0.0, 0.0, 0.5]), [0.2, 0.0, 0.0])
     plan = Plan([Timed(Linear(T0, T1), 2.0)])
     ref = PathReference(plan, fps=10.0)
-    for t in (0.4, 0.8):                                    # the look-ahead: 0.5 s per call
-        ref.locate(plan.pose(t))
     assert ref.locate(plan.pose(1.0)) == pytest.approx(1.0, abs=0.011)
     assert ref.progress == pytest.approx(0.5, abs=0.01)
     off = plan.pose(1.0).copy()
@@ -184,25 +182,28 @@ def test_path_reference_locates_progress_and_the_demonstrated_motion():
     ref.locate(plan.pose(1.0))
     M = ref.demonstrated_motion()  # from the pose last located
     np.testing.assert_allclose(M @ plan.pose(1.0), plan.pose(1.1), atol=1e-9)
-    assert ref.locate(T0) >= 1.0 - ref.backtrack - 1e-9  # progress does not jump back to the start
+    assert ref.locate(T0) == 0.0 and ref.progress == pytest.approx(0.5, abs=0.01)  # progress does not go back
 
 
 def test_path_reference_does_not_jump_to_a_turn_end_that_looks_like_its_start():
-    """A 370-deg turn in place (the wrench) ends 10 deg from its start: an unturned object stays at the start."""
+    """The wrench: a 370-deg turn in place ends 10 deg from its start, then lifts. A wrench turned 10 deg, or
+    lifted off an unturned nut, is not the turn done."""
     from motionfield.evaluation.closed_loop import PathReference
     from motionfield.sim.paths import Linear, Plan, Timed
 
-    yaw = lambda deg: make_T(so3_exp([0.0, 0.0, np.radians(deg)]), [0.1, 0.0, 0.0])
-    plan = Plan([Timed(Linear(yaw(a), yaw(a + 123.33)), 1.0) for a in (0.0, 123.33, 246.67)])
+    pose = lambda deg, z=0.0: make_T(so3_exp([0.0, 0.0, np.radians(deg)]), [0.1, 0.0, z])
+    turn = [Timed(Linear(pose(a), pose(a + 123.33)), 1.0) for a in (0.0, 123.33, 246.67)]
+    plan = Plan([Timed(Linear(pose(0.0, 0.05), pose(0.0)), 0.5), *turn,
+                 Timed(Linear(pose(370.0), pose(370.0, 0.05)), 0.5)])
     ref = PathReference(plan, fps=15.0)
-    for _ in range(40):                                     # turned 10 deg and no further: progress stays put
-        ref.locate(yaw(10.0))
-    assert ref.progress < 0.15
-    for k in range(1, 46):                                  # turned along the path, step by step: it follows
+    for _ in range(20):
+        ref.locate(pose(10.0))                              # turned 10 deg and no further
+    assert ref.progress < 0.2
+    ref.locate(pose(10.0, 0.05))                            # lifted off: by pose alone the final lift, but
+    assert ref.progress < 0.2                               # it has turned 10 deg, not 370
+    for k in range(1, 61):                                  # moved along the path: it follows to the end
         ref.locate(plan.pose(k / 15.0))
     assert ref.progress == pytest.approx(1.0, abs=0.01)
-    unlimited = PathReference(plan, fps=15.0, lookahead_s=10.0)
-    assert unlimited.locate(yaw(10.0)) > 2.9                # without the look-ahead the unturned pose jumps
 
 
 def test_visible_centroid_is_the_mean_of_the_masks_points():

@@ -25,7 +25,8 @@ from typing import Any, Protocol
 import numpy as np
 
 from motionfield.evaluation.config import ControlConfig, RolloutVideoConfig
-from motionfield.geometry import GeometryError, conjugate, invert, ransac_kabsch, twist_exp, twist_log, unproject
+from motionfield.geometry import (GeometryError, conjugate, invert, ransac_kabsch, so3_log, twist_exp, twist_log,
+                                  unproject)
 from motionfield.label.registry import Registry
 from motionfield.policy.policy import Observation as PolicyObservation
 from motionfield.policy.policy import PolicyInputError, PolicyOutput
@@ -217,35 +218,44 @@ class PathReference:
 
     plan: ``sim.paths.Plan`` of object poses (base frame); fps: control rate; spacing_s: path sampling;
     rot_weight_m: metres a radian of orientation difference counts as when finding the nearest path pose.
-    Each :meth:`locate` searches the path from ``backtrack_s`` behind the progress so far (a path that revisits a
-    pose does not send it back) to ``lookahead_s`` ahead of it (nor forward: the wrench's 370-deg turn ends 10 deg
-    from where it starts, and an unturned nut must not count as the turn done). The loop locates every control
-    step, and a policy moves the object by a fraction of a second of the demonstration per step, so the
-    look-ahead only stops jumps.
+    Each :meth:`locate` finds the nearest pose on the whole path (the earliest of equally near ones), and the
+    progress is the furthest path time located so far. Orientations are compared unwrapped: the rotation
+    accumulated along the path (the sum of its small steps' rotation vectors, from its start) against the
+    object's accumulated over the located poses (from the path's start orientation). The wrench's 370-deg
+    turn ends 10 deg from where it starts, and by pose alone a wrench turned 10 deg and lifted off is the turn
+    done; unwrapped, it is 360 deg from it. Before session 20 the search was also restricted to the path ahead
+    of the progress, which forced it onto such a pose (wrench progress ~0.9 with the nut unturned). Searching
+    the whole path lets a policy cut a corner of the demonstrated path and still progress.
     """
 
-    def __init__(self, plan: Any, fps: float, spacing_s: float = 0.01, rot_weight_m: float = 0.05,
-                 backtrack_s: float = 0.2, lookahead_s: float = 0.5):
+    def __init__(self, plan: Any, fps: float, spacing_s: float = 0.01, rot_weight_m: float = 0.05):
         self.plan, self.dt, self.spacing = plan, 1.0 / float(fps), float(spacing_s)
         n = int(np.ceil(plan.duration / spacing_s)) + 1
         self.times = np.minimum(np.arange(n) * spacing_s, plan.duration)
         poses = np.stack([plan.pose(t) for t in self.times])
         self.P, self.R = poses[:, :3, 3], poses[:, :3, :3]
-        self.rot_weight, self.backtrack, self.lookahead = float(rot_weight_m), float(backtrack_s), float(lookahead_s)
-        self.t = 0.0
+        steps = so3_log(self.R[1:] @ np.swapaxes(self.R[:-1], -1, -2))        # world-frame rotation steps
+        self.turned = np.concatenate([np.zeros((1, 3)), np.cumsum(steps, axis=0)])
+        self.rot_weight = float(rot_weight_m)
+        self.t, self.t_max = 0.0, 0.0
+        self._R_last: np.ndarray | None = None
+        self._turned_obj = np.zeros(3)
 
     def locate(self, T_bo: np.ndarray) -> float:
         """Path time (s) of the path pose nearest to object pose ``T_bo`` (4,4); updates the progress."""
-        ok = (self.times >= self.t - self.backtrack) & (self.times <= self.t + self.lookahead)
-        cos = np.clip((np.einsum("nij,ij->n", self.R, T_bo[:3, :3]) - 1.0) / 2.0, -1.0, 1.0)
-        d = np.linalg.norm(self.P - T_bo[:3, 3], axis=1) + self.rot_weight * np.arccos(cos)
-        self.t = float(self.times[np.flatnonzero(ok)[np.argmin(d[ok])]])
+        R = np.asarray(T_bo[:3, :3], np.float64)
+        self._turned_obj = self._turned_obj + so3_log(R @ (self.R[0] if self._R_last is None else self._R_last).T)
+        self._R_last = R
+        d = (np.linalg.norm(self.P - T_bo[:3, 3], axis=1)
+             + self.rot_weight * np.linalg.norm(self.turned - self._turned_obj, axis=1))
+        self.t = float(self.times[int(np.argmin(d))])
+        self.t_max = max(self.t_max, self.t)
         return self.t
 
     @property
     def progress(self) -> float:
         """Fraction (0..1) of the demonstrated path's duration reached."""
-        return self.t / self.plan.duration if self.plan.duration > 0 else 1.0
+        return self.t_max / self.plan.duration if self.plan.duration > 0 else 1.0
 
     def demonstrated_motion(self) -> np.ndarray:
         """The demonstrator's object motion over one control step (4,4, base frame) from the path pose last

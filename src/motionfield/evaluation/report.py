@@ -343,12 +343,13 @@ def render_markdown(ev: Evaluations, rc: ReportConfig, est: dict[str, Any] | Non
     lines += ["", "## Path following and control rate", ""]
     lines += detail_table(ev, ev.methods) if ev.tasks else ["_No evaluations found._"]
     lines += ["", "Path progress: the fraction of the demonstrated path the object got to (mean over episodes; "
-              "1 = the path's end). Path deviation: mean distance of the object to the demonstrated path of the "
-              "episode's layout. "
+              "1 = the path's end; the furthest nearest path pose, orientation unwrapped). Path deviation: mean "
+              "distance of the object to the demonstrated path of the episode's layout. "
               "Control rate: 1 / controller compute per step (segmentation + policy + RANSAC/Kabsch + target); "
               "loop rate includes simulation and rendering. Action cos / gain: the commanded object motion against the "
-              "ground-truth motion towards the demonstrated path (direction cosine of the object centre's "
-              "displacement, median magnitude ratio; 1 / 1 = perfect): a diagnostic of the policy's actions."]
+              "ground-truth motion towards the demonstrated path (direction cosine of the displacement of the "
+              "object's visible centroid, median magnitude ratio; 1 / 1 = perfect): a diagnostic of the policy's "
+              "actions."]
     final = final_state_table(ev, ev.methods)
     if final:
         lines += ["", "## Where the episodes end (each task's own success figures)", ""] + final

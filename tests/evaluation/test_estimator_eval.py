@@ -157,7 +157,6 @@ def test_eval_estimator_stage_writes_metrics_plots_and_ablation(tmp_path):
     # like for like: the direct method with the estimator labeler's (bilinear) lookup, on both track sets
     same, ex = w["decomposition"]["same_lookup"], w["decomposition"]["exact_tracks"]
     assert set(same) == {"tracker", "exact_tracks"}
-    assert same["tracker"]["direct"]["translation_mse"] == pytest.approx(lk["direct_bilinear"]["translation_mse"])
     assert same["tracker"]["translation_mse_reduction"] == pytest.approx(
         1 - w["estimator"]["translation_mse"] / lk["direct_bilinear"]["translation_mse"])
     assert same["exact_tracks"]["translation_mse_reduction"] == pytest.approx(
@@ -173,6 +172,22 @@ def test_eval_estimator_stage_writes_metrics_plots_and_ablation(tmp_path):
     for f in ("waving_errors.csv", "robustness.csv", "ablation.csv", "synthetic.csv", "errors.png",
               "robustness.png", "ablation.png", "side_by_side.png", "waving_pairs.csv"):
         assert (plots / f).is_file(), f
+
+
+@pytest.mark.slow
+def test_same_lookup_is_the_headline_when_both_methods_read_depth_alike(tmp_path):
+    ckpt = smoke_checkpoint(tmp_path / "train")
+    for k in range(2):
+        write_video(plate_video(num_frames=5, seed=k, name=f"wave{k}"), tmp_path / f"data/waving/wave{k}")
+    run_stage("eval_estimator", run, [
+        f"eval_estimator.checkpoint={ckpt}", "eval_estimator.synthetic.enabled=false",
+        "eval_estimator.ablation.variants=[]", "eval_estimator.robustness.std_mm=[0]",
+        "eval_estimator.direct.depth_lookup=bilinear"], preset="smoke", root=tmp_path)
+    w = json.loads((tmp_path / "metrics/estimator.json").read_text())["waving"]
+    same, ex = w["decomposition"]["same_lookup"], w["decomposition"]["exact_tracks"]
+    assert same["tracker"]["translation_mse_reduction"] == pytest.approx(w["translation_mse_reduction"])
+    assert same["exact_tracks"]["translation_mse_reduction"] == pytest.approx(ex["translation_mse_reduction"])
+    assert "direct_nearest" in w["decomposition"]["depth_lookup"]          # the swapped one is the other lookup
 
 
 def test_rotation_gain_and_speed_split_of_pair_records():

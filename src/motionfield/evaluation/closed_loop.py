@@ -226,6 +226,11 @@ class PathReference:
     done; unwrapped, it is 360 deg from it. Before session 20 the search was also restricted to the path ahead
     of the progress, which forced it onto such a pose (wrench progress ~0.9 with the nut unturned). Searching
     the whole path lets a policy cut a corner of the demonstrated path and still progress.
+
+    Locate every control step: the object's rotation is summed from one located pose to the next, so a turn of
+    more than 180 deg between two calls wraps and leaves the sum a turn off. Summed rotation vectors are exact for
+    turns about one axis (the tasks' yaw; track's pitch then tracing); an object that reaches the path's
+    orientation by another route of mixed rotations reads somewhat off it.
     """
 
     def __init__(self, plan: Any, fps: float, spacing_s: float = 0.01, rot_weight_m: float = 0.05):
@@ -283,7 +288,7 @@ class EpisodeResult:
             motion against the demonstrator's motion from the nearest pose of the demonstrated path
             (:func:`action_agreement`, :class:`PathReference`; a diagnostic of the policy's actions from
             privileged simulator state, never fed back).
-        progress: fraction of the demonstrated path reached at the end (nearest path pose, monotone).
+        progress: fraction of the demonstrated path reached at the end (:attr:`PathReference.progress`).
     """
 
     seed: int

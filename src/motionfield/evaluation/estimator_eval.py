@@ -430,7 +430,8 @@ def error_decomposition(labelers: dict[str, Labeler], waving: list[WavingVideo],
     direct method with the other lookup on the same tracks (the estimator labeler reads dz bilinear, the direct
     one nearest: how much of the gap is the lookup, not the model) and each lookup's floor (:func:`lookup_floor`);
     and the like-for-like comparison (``same_lookup``): the direct method reading depth as the estimator labeler
-    does, with the tracker's and the exact tracks, and the estimator's reduction against it.
+    does (its lookup, ``max_abs_dz`` and edge tolerance), with the tracker's and the exact tracks, and the
+    estimator's reduction against it.
 
     ``tracked``: each method's records with the tracker's tracks, with the object-frame error
     (``extra_frames=(wc.object,)``); only the exact-tracks pass labels the waving set again. ``labelers["direct"]``
@@ -474,10 +475,15 @@ def error_decomposition(labelers: dict[str, Labeler], waving: list[WavingVideo],
                                      lookup_floor(waving, wc, fc, seed, dcfg.max_abs_dz,
                                                   dcfg.depth_edge_tol_m).items()}}
     # like for like: the direct method reading depth as the estimator labeler does, on both track sets
-    if labelers["estimator"].cfg.depth_lookup == dcfg.depth_lookup:
+    ecfg = labelers["estimator"].cfg
+    same = dataclasses.replace(dcfg, depth_lookup=ecfg.depth_lookup, max_abs_dz=ecfg.max_abs_dz,
+                               depth_edge_tol_m=ecfg.depth_edge_tol_m)
+    if same == dcfg:
         same_rec = {"tracker": tracked["direct"], "exact_tracks": exact_rec["direct"]}
-    else:                                   # two lookups: the estimator's is the other one
-        same_rec = {"tracker": swapped_rec, "exact_tracks": waving_records(swapped, exact, wc, fc, seed)[0]}
+    else:
+        like = swapped if same == swapped.cfg else DirectLabeler(same)
+        same_rec = {"tracker": swapped_rec if like is swapped else waving_records(like, waving, wc, fc, seed)[0],
+                    "exact_tracks": waving_records(like, exact, wc, fc, seed)[0]}
     est_rec = {"tracker": tracked["estimator"], "exact_tracks": exact_rec["estimator"]}
     out["same_lookup"] = {name: {"direct": row(same_rec[name]), "translation_mse_reduction": reduction(
         row(est_rec[name])["translation_mse"], row(same_rec[name])["translation_mse"])} for name in same_rec}

@@ -243,13 +243,12 @@ class PathReference:
         self.turned = np.concatenate([np.zeros((1, 3)), np.cumsum(steps, axis=0)])
         self.rot_weight = float(rot_weight_m)
         self.t, self.t_max = 0.0, 0.0
-        self._R_last: np.ndarray | None = None
-        self._turned_obj = np.zeros(3)
+        self._R_last, self._turned_obj = self.R[0], np.zeros(3)   # the object's turn counts from the path's start
 
     def locate(self, T_bo: np.ndarray) -> float:
         """Path time (s) of the path pose nearest to object pose ``T_bo`` (4,4); updates the progress."""
         R = np.asarray(T_bo[:3, :3], np.float64)
-        self._turned_obj = self._turned_obj + so3_log(R @ (self.R[0] if self._R_last is None else self._R_last).T)
+        self._turned_obj = self._turned_obj + so3_log(R @ self._R_last.T)
         self._R_last = R
         d = (np.linalg.norm(self.P - T_bo[:3, 3], axis=1)
              + self.rot_weight * np.linalg.norm(self.turned - self._turned_obj, axis=1))

@@ -481,12 +481,16 @@ def error_decomposition(labelers: dict[str, Labeler], waving: list[WavingVideo],
     if same == dcfg:
         same_rec = {"tracker": tracked["direct"], "exact_tracks": exact_rec["direct"]}
     else:
-        like = swapped if same == swapped.cfg else DirectLabeler(same)
-        same_rec = {"tracker": swapped_rec if like is swapped else waving_records(like, waving, wc, fc, seed)[0],
+        like = DirectLabeler(same)
+        same_rec = {"tracker": swapped_rec if same == swapped.cfg else waving_records(like, waving, wc, fc, seed)[0],
                     "exact_tracks": waving_records(like, exact, wc, fc, seed)[0]}
-    est_rec = {"tracker": tracked["estimator"], "exact_tracks": exact_rec["estimator"]}
-    out["same_lookup"] = {name: {"direct": row(same_rec[name]), "translation_mse_reduction": reduction(
-        row(est_rec[name])["translation_mse"], row(same_rec[name])["translation_mse"])} for name in same_rec}
+    est_mse = {"tracker": row(tracked["estimator"])["translation_mse"],
+               "exact_tracks": out["exact_tracks"]["estimator"]["translation_mse"]}
+    out["same_lookup"] = {}
+    for name, recs in same_rec.items():
+        r = row(recs)
+        out["same_lookup"][name] = {"direct": r, "translation_mse_reduction": reduction(est_mse[name],
+                                                                                        r["translation_mse"])}
     return out
 
 

@@ -150,6 +150,12 @@ sim:
     tremor_bandwidth_hz: 1.0
     tremor_peak_acc: 0.1
     tremor_peak_ang_acc: 1.0
+    correction_prob: 0.0
+    correction_offset_m:
+    - 0.003
+    - 0.01
+    correction_yaw_deg: 6.0
+    correction_s: 0.4
   robot:
     max_speed_mps: 1.0
     max_angular_speed_dps: 600.0
@@ -258,6 +264,7 @@ sim:
       durations_s:
       - 1.2
       - 0.5
+      lift: true
     insert:
       peg_m:
       - 0.02

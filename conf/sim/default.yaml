@@ -48,6 +48,10 @@ hand:
   tremor_bandwidth_hz: 1.0
   tremor_peak_acc: 0.1
   tremor_peak_ang_acc: 1.0
+  correction_prob: 0.0              # an aimed move's end (insert's entry) missed and corrected (demos only)
+  correction_offset_m: [0.003, 0.01]
+  correction_yaw_deg: 6.0
+  correction_s: 0.4
 robot:
   max_speed_mps: 1.0
   max_angular_speed_dps: 600.0
@@ -117,6 +121,7 @@ tasks:
     start_height_m: [0.05, 0.09]
     turn_speed_dps: 170.0
     durations_s: [1.2, 0.5]
+    lift: true                # the demo lifts the wrench off after the turn (false: it ends engaged)
   insert:
     peg_m: [0.02, 0.08]
     clearance_m: 0.0025

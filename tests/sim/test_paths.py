@@ -76,6 +76,37 @@ def test_humanize_varies_speed_but_keeps_the_path():
     assert np.ptp(durations) > 0.05                                 # speed differs per episode
 
 
+def test_an_aimed_move_is_missed_then_corrected_only_when_asked():
+    T0, T1 = _T([0, 0, 0], [0, 0, 0.1]), _T([0, 0, 0.5], [0.2, 0, 0.05])
+    moves = [Move(Linear(T0, T1), 1.0, aim=True), Move(Linear(T1, T0), 1.0)]
+    lo, hi, yaw = 0.004, 0.008, 5.0
+    cfg = HandConfig(correction_prob=1.0, correction_offset_m=[lo, hi], correction_yaw_deg=yaw, pause_s=[0.05, 0.1])
+    unaimed = [Move(m.segment, m.duration) for m in moves]
+    clean = humanize(unaimed, np.random.default_rng(3), HandConfig(pause_s=[0.05, 0.1]))
+    # corrections=False (the robot's reference path) and correction_prob=0 (the default) draw no extra random
+    # number: the plan is the one of the same moves unaimed
+    for p in (humanize(moves, np.random.default_rng(3), cfg, corrections=False),
+              humanize(moves, np.random.default_rng(3), HandConfig(pause_s=[0.05, 0.1]))):
+        assert p.duration == clean.duration
+        np.testing.assert_allclose(p.sample(50.0), clean.sample(50.0), atol=0)
+    for seed in range(4):
+        plan = humanize(moves, np.random.default_rng(seed), cfg)
+        assert len(plan.pieces) == 5                         # aim, pause at the miss, correct, pause, return
+        miss = plan.pieces[1].segment.pose_at(0.0)           # where the aim ended (held)
+        np.testing.assert_allclose(plan.pieces[0].segment.pose_at(1.0), miss, atol=1e-12)
+        assert lo - 1e-9 <= np.linalg.norm(miss[:2, 3] - T1[:2, 3]) <= hi + 1e-9
+        assert miss[2, 3] == pytest.approx(T1[2, 3])
+        turn = rotation_angle(miss[:3, :3] @ T1[:3, :3].T)
+        assert turn <= np.radians(yaw) + 1e-9
+        np.testing.assert_allclose((miss[:3, :3] @ T1[:3, :3].T)[2], [0, 0, 1], atol=1e-9)   # about the vertical
+        np.testing.assert_allclose(plan.pieces[2].segment.pose_at(1.0), T1, atol=1e-9)     # then the true end
+        np.testing.assert_allclose(plan.pose(plan.duration), T0, atol=1e-9)
+    for bad in ({"correction_prob": 1.5}, {"correction_offset_m": [0.01, 0.003]}, {"correction_yaw_deg": 90.0},
+                {"correction_s": 0.0}):
+        with pytest.raises(ValueError, match="sim.hand.correction"):
+            HandConfig(**bad)
+
+
 def test_tremor_is_seven_hertz_with_the_configured_peak():
     tr = Tremor(np.random.default_rng(0), freq_hz=7.0, bandwidth_hz=1.0, peak_acc=0.1, peak_ang_acc=1.0,
                 horizon=4.0)

@@ -203,3 +203,52 @@ def test_track_metrics_say_which_part_of_the_skill_an_episode_missed(smoke_sim):
     assert idle["max_pitch_deg"] < 5.0 and idle["spot_on_cable"] == 0.0 and idle["coverage"] == 0.0
     assert c.start_clearance_m - 0.01 < idle["closest_tip_m"] < 1.0
     env.close()
+
+
+def test_wrench_demo_ends_engaged_without_the_lift_and_insert_aims_its_entry():
+    import motionfield.sim.tasks.insert as ins
+    import motionfield.sim.tasks.wrench as wr
+
+    for lift in (True, False):
+        task = TASKS["wrench"](wr.WrenchConfig(lift=lift), yaw_deg=(-30, 30))
+        moves = task.moves(task.sample_layout(np.random.default_rng(0)))
+        assert len(moves) == (4 if lift else 3)
+        end = moves[-1].segment.pose_at(1.0)
+        assert end[2, 3] == pytest.approx(task._nut_z + (0.035 if lift else 0.0))   # lifted, or still engaged
+    task = TASKS["insert"](ins.InsertConfig(), yaw_deg=(-30, 30))
+    moves = task.moves(task.sample_layout(np.random.default_rng(0)))
+    assert [m.aim for m in moves] == [False, False, True, False]   # the alignment above the hole
+
+
+@pytest.mark.slow
+def test_the_robots_reference_path_has_no_correction(smoke_sim):
+    smoke_sim.hand.correction_prob = 1.0
+    env = make_task("insert", smoke_sim)
+    env.reset(seed=2, agent="hand")
+    demo = len(env.plan.pieces)
+    env.reset(seed=2, agent="robot")
+    assert demo == len(env.plan.pieces) + 2                     # the miss's hold and the correction
+    robot = env.plan.sample(env.fps)
+    smoke_sim.hand.correction_prob = 0.0
+    plain = make_task("insert", smoke_sim)
+    plain.reset(seed=2, agent="robot")
+    np.testing.assert_allclose(robot, plain.plan.sample(plain.fps), atol=0)   # the path without corrections
+    env.close()
+    plain.close()
+
+
+@pytest.mark.slow
+def test_insert_reports_the_pegs_yaw_off_the_hole(smoke_sim):
+    env = make_task("insert", smoke_sim)
+    env.reset(seed=3, agent="hand")
+    start = env.metrics()["yaw_err_deg"]
+    assert env.task.cfg.min_yaw_change_deg - 0.5 <= start <= 45.5    # the layout's drawn yaw change
+    while not env.demo_done:
+        env.step_demo()
+    assert env.success() and env.metrics()["yaw_err_deg"] < 2.0
+    info = env.task.layout.info
+    info["slot_yaw"] += np.pi / 2                                      # a square hole: modulo 90 deg
+    assert env.metrics()["yaw_err_deg"] < 2.0
+    info["slot_yaw"] += np.radians(40.0)
+    assert env.metrics()["yaw_err_deg"] == pytest.approx(40.0, abs=2.0)
+    env.close()

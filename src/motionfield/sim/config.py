@@ -130,6 +130,12 @@ class HandConfig:
         tremor_freq_hz / tremor_bandwidth_hz: physiological tremor band (~7 Hz).
         tremor_peak_acc: peak translational tremor acceleration (m/s^2; ~10 cm/s^2 as the authors observed).
         tremor_peak_ang_acc: peak rotational tremor acceleration (rad/s^2).
+        correction_prob: the chance that the demonstrator misses the end of an aimed move (a task's final
+            alignment, ``Move.aim``) and corrects: it first reaches a pose off by ``correction_offset_m``
+            ([low, high], horizontally, in a random direction) and up to ``correction_yaw_deg`` about the vertical,
+            holds it for 0.1 s + U[pause_s] (seeing the miss), then moves to the true end in ``correction_s``
+            (nominal, divided by the speed factors). Demonstrations only: the robot's reference path has no misses.
+            0 = never (the default). Only moves a task marks as aimed are missed (today insert's alignment).
     """
 
     speed: float = 1.25
@@ -142,6 +148,10 @@ class HandConfig:
     tremor_bandwidth_hz: float = 1.0
     tremor_peak_acc: float = 0.10
     tremor_peak_ang_acc: float = 1.0
+    correction_prob: float = 0.0
+    correction_offset_m: list[float] = field(default_factory=lambda: [0.003, 0.01])
+    correction_yaw_deg: float = 6.0
+    correction_s: float = 0.4
 
     def __post_init__(self) -> None:
         check(0.05 <= self.speed <= 20.0, "sim.hand.speed", self.speed, "must be in [0.05, 20]")
@@ -156,6 +166,12 @@ class HandConfig:
               self.tremor_bandwidth_hz, "must be in [0, tremor_freq_hz)")
         check(self.tremor_peak_acc >= 0.0 and self.tremor_peak_ang_acc >= 0.0, "sim.hand.tremor_peak_acc",
               (self.tremor_peak_acc, self.tremor_peak_ang_acc), "must be >= 0")
+        check(0.0 <= self.correction_prob <= 1.0, "sim.hand.correction_prob", self.correction_prob,
+              "must be in [0, 1]")
+        _pair("sim.hand.correction_offset_m", self.correction_offset_m)
+        check(0.0 <= self.correction_yaw_deg <= 45.0 and self.correction_s > 0.0,
+              "sim.hand.correction_yaw_deg/correction_s", (self.correction_yaw_deg, self.correction_s),
+              "must be in [0, 45] deg / > 0 s")
 
 
 @dataclass

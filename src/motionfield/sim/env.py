@@ -9,7 +9,8 @@
     while not env.demo_done: obs = env.step_demo()  # the demonstrator's minimum-jerk plan with tremor
 
 ``env.plan`` is the episode's demonstrated path of the object (world poses, a function of time, the same for
-both agents); ``env.demo_target(t)`` the holder pose that realises it. All poses are 4x4 in the robot base
+both agents except the demonstrator's opt-in misses and corrections, ``sim.hand.correction_prob``, which only the
+hand's plan has); ``env.demo_target(t)`` the holder pose that realises it. All poses are 4x4 in the robot base
 frame (= MuJoCo world); observations carry ``T_bc`` and camera-frame ground truth (``Observation``).
 """
 from __future__ import annotations
@@ -91,7 +92,8 @@ class TaskEnv:
         self.world = self._world(agent)
         layout = self.task.sample_layout(seed_stream(seed, "layout"))
         self.layout = layout
-        self.plan = hand_mod.humanize(self.task.moves(layout), seed_stream(seed, "plan"), self.cfg.hand)
+        self.plan = hand_mod.humanize(self.task.moves(layout), seed_stream(seed, "plan"), self.cfg.hand,
+                                      corrections=agent == "hand")
         self._tremor = hand_mod.make_tremor(seed_stream(seed, "tremor"), self.cfg.hand, self.plan.duration + 1.0)
         self.T_og = self._choose_grasp()
         self.world.set_grasp(self.T_og)

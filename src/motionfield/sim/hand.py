@@ -11,7 +11,7 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
-from motionfield.sim.paths import Hold, Linear, Plan, Segment, Timed, quat, quat_mat, quat_world_rotate
+from motionfield.sim.paths import Hold, Linear, Plan, Segment, Timed, quat, quat_mat, quat_world_rotate, rot_z
 
 SKIN_RGBA = (0.87, 0.66, 0.54, 1.0)
 SLEEVE_RGBA = (0.18, 0.30, 0.55, 1.0)
@@ -54,20 +54,23 @@ def build_hand(body: mujoco.MjsBody, grasp_width: float, rng: np.random.Generato
 @dataclass
 class Move:
     """A task's keyframe motion: a segment, its nominal duration at speed 1 (s), and whether it moves in free
-    space (the demonstrator may then wander off the straight line) or against a constraint (exact path)."""
+    space (the demonstrator may then wander off the straight line) or against a constraint (exact path); ``aim``
+    marks a straight move whose end the demonstrator may miss and correct (``HandConfig.correction_prob``)."""
 
     segment: Segment
     duration: float
     free: bool = False
+    aim: bool = False
 
 
-def humanize(moves: list[Move], rng: np.random.Generator, cfg) -> Plan:
+def humanize(moves: list[Move], rng: np.random.Generator, cfg, corrections: bool = True) -> Plan:
     """A demonstrator's timed plan from a task's moves (cfg: ``HandConfig``).
 
     Speed: one episode factor ``speed * LogU[1/(1+j), 1+j]`` (j = ``speed_jitter``), a per-segment factor
     U[1 - segment_jitter, 1 + segment_jitter], a time warp of random amplitude up to ``time_warp`` within each
     segment (the minimum-jerk bell becomes lopsided), short random pauses between segments. Free-space straight
-    segments bulge sideways by up to ``via_offset_m`` at mid-path.
+    segments bulge sideways by up to ``via_offset_m`` at mid-path. An aimed move's end is missed and corrected
+    with probability ``correction_prob`` (``corrections=False``: never, as for the robot's reference path).
     """
     j = cfg.speed_jitter
     episode = cfg.speed * float(np.exp(rng.uniform(-np.log1p(j), np.log1p(j))))
@@ -84,12 +87,30 @@ def humanize(moves: list[Move], rng: np.random.Generator, cfg) -> Plan:
                 seg = Linear(seg.T0, seg.T1, bulge=perp * amp)
         factor = episode * rng.uniform(1.0 - cfg.segment_jitter, 1.0 + cfg.segment_jitter)
         warp = rng.uniform(-cfg.time_warp, cfg.time_warp)
-        pieces.append(Timed(seg, mv.duration / factor, warp))
+        if (mv.aim and corrections and cfg.correction_prob > 0 and isinstance(seg, Linear)
+                and rng.uniform() < cfg.correction_prob):
+            miss = missed_pose(seg.T1, rng, cfg)
+            pieces += [Timed(Linear(seg.T0, miss, bulge=seg.bulge), mv.duration / factor, warp),
+                       Timed(Hold(miss), 0.1 + rng.uniform(*cfg.pause_s)),   # sees the miss
+                       Timed(Linear(miss, seg.T1), cfg.correction_s / factor)]
+        else:
+            pieces.append(Timed(seg, mv.duration / factor, warp))
         if i + 1 < len(moves) and cfg.pause_s[1] > 0:
             pause = rng.uniform(*cfg.pause_s)
             if pause > 1e-3:
                 pieces.append(Timed(Hold(seg.pose_at(1.0)), pause))
     return Plan(pieces)
+
+
+def missed_pose(T: np.ndarray, rng: np.random.Generator, cfg) -> np.ndarray:
+    """``T`` moved horizontally by ``correction_offset_m`` in a random direction and turned about the vertical
+    through its origin by U[-correction_yaw_deg, correction_yaw_deg]: where a demonstrator's aim ends."""
+    ang, r = rng.uniform(0.0, 2 * np.pi), rng.uniform(*cfg.correction_offset_m)
+    yaw = np.radians(rng.uniform(-cfg.correction_yaw_deg, cfg.correction_yaw_deg))
+    out = T.copy()
+    out[:3, :3] = rot_z(yaw) @ T[:3, :3]
+    out[:2, 3] += r * np.array([np.cos(ang), np.sin(ang)])
+    return out
 
 
 class Tremor:

@@ -17,7 +17,7 @@ from motionfield.sim.paths import Linear, pose, yaw_of
 from motionfield.sim.scene import add_box, textured
 from motionfield.sim.tasks import register_task
 from motionfield.sim.tasks.base import (R_TOP_GRASP, Grasp, Layout, Task, closest_equivalent, planar_pose,
-                                        sample_positions, tilt_deg)
+                                        sample_positions, tilt_deg, yaw_error)
 
 
 @dataclass
@@ -117,7 +117,7 @@ class Insert(Task):
         inserted = planar_pose(sx, sy, top + half - c.insert_depth_m, yaw)
         d_lift, d_move, d_align = c.durations_s
         return [Move(Linear(T0, up), d_lift), Move(Linear(up, above), d_move, free=True),
-                Move(Linear(above, entry), d_align),
+                Move(Linear(above, entry), d_align, aim=True),
                 Move(Linear(entry, inserted), (c.insert_depth_m + 0.008) / c.insert_speed_mps)]
 
     def _state(self, world) -> tuple[float, float, float]:
@@ -133,6 +133,9 @@ class Insert(Task):
         return depth >= c.min_depth_m and offset <= c.max_offset_m and tilt <= c.max_tilt_deg
 
     def metrics(self, world) -> dict[str, float]:
+        """The success figures and the peg's yaw off the hole's (deg, modulo 90): a peg turned more than a few
+        degrees (~8 at the default sizes) does not fit the hole's clearance and rests on the rim."""
         depth, offset, tilt = self._state(world)
+        yaw = yaw_error(yaw_of(world.body_pose(world.obj)[:3, :3]), self.layout.info["slot_yaw"], np.pi / 2)
         return {"success": float(self.success(world)), "insert_depth_m": depth, "axis_offset_m": offset,
-                "tilt_deg": tilt}
+                "tilt_deg": tilt, "yaw_err_deg": float(np.degrees(yaw))}

@@ -34,6 +34,10 @@ class WrenchConfig:
         start_height_m: [low, high] height of the held wrench at t = 0 (grasp given, in the air).
         turn_speed_dps: nominal turning speed (speed 1).
         durations_s: nominal durations of approach and engage.
+        lift: the demonstrator lifts the wrench off the nut after the turn (``False``: the demo ends engaged).
+            The default turn ends 10 deg from where it began and the layout draws that angle at random, so the
+            lift passes nearly the approach's poses (10 deg apart) the other way round: a policy of one frame
+            sees "lower and turn" and "lift" at almost the same pose. Measured: dropping the lift does not help.
     """
 
     nut_flat_m: float = 0.03
@@ -49,6 +53,7 @@ class WrenchConfig:
     start_height_m: list[float] = field(default_factory=lambda: [0.05, 0.09])
     turn_speed_dps: float = 170.0
     durations_s: list[float] = field(default_factory=lambda: [1.2, 0.5])
+    lift: bool = True
 
     def __post_init__(self) -> None:
         k = "sim.tasks.wrench."
@@ -139,8 +144,9 @@ class Wrench(Task):
         lift = done.copy()
         lift[2, 3] += 0.035
         d_move, d_down = c.durations_s
-        return [Move(Linear(T0, above), d_move, free=True), Move(Linear(above, engaged), d_down),
-                Move(screw, c.turn_deg / c.turn_speed_dps), Move(Linear(done, lift), d_down)]
+        moves = [Move(Linear(T0, above), d_move, free=True), Move(Linear(above, engaged), d_down),
+                 Move(screw, c.turn_deg / c.turn_speed_dps)]
+        return moves + [Move(Linear(done, lift), d_down)] if c.lift else moves
 
     def turned_deg(self, world) -> float:
         """Clockwise turn of the nut since the episode start (deg)."""

@@ -2,8 +2,9 @@
 
 It answers ``predict`` like a trained policy (a motion field on the object mask), from privileged simulator
 state: the object's next pose on the episode's demonstrated path (``env.plan``, the path the human would take
-for this layout, without the demonstrator's corrections) relative to its current pose. Used as the loop's upper bound (method ``ground_truth``), by the
-tests (does the loop solve a task when the field is right?) and by the control-rate benchmark's sanity check.
+for this layout, without the demonstrator's corrections) relative to its current pose. Used as the loop's upper
+bound (method ``ground_truth``), by the tests (does the loop solve a task when the field is right?) and by the
+control-rate benchmark's sanity check.
 """
 from __future__ import annotations
 

@@ -120,22 +120,23 @@ class Insert(Task):
                 Move(Linear(above, entry), d_align, aim=True),
                 Move(Linear(entry, inserted), (c.insert_depth_m + 0.008) / c.insert_speed_mps)]
 
-    def _state(self, world) -> tuple[float, float, float]:
-        c = self.cfg
+    def _state(self, world) -> tuple[float, float, float, float]:
+        """Insertion depth (m), axis offset (m), tilt (deg) and yaw off the hole's (deg, modulo 90)."""
+        c, info = self.cfg, self.layout.info
         T = world.body_pose(world.obj)
         depth = c.slot_m[1] - (T[2, 3] - c.peg_m[1] / 2)
-        offset = float(np.linalg.norm(T[:2, 3] - self.layout.info["slot_xy"]))
-        return depth, offset, tilt_deg(T[:3, :3])
+        offset = float(np.linalg.norm(T[:2, 3] - info["slot_xy"]))
+        yaw = np.degrees(yaw_error(yaw_of(T[:3, :3]), info["slot_yaw"], np.pi / 2))
+        return depth, offset, tilt_deg(T[:3, :3]), float(yaw)
 
     def success(self, world) -> bool:
-        depth, offset, tilt = self._state(world)
+        depth, offset, tilt, _ = self._state(world)
         c = self.cfg
         return depth >= c.min_depth_m and offset <= c.max_offset_m and tilt <= c.max_tilt_deg
 
     def metrics(self, world) -> dict[str, float]:
         """The success figures and the peg's yaw off the hole's (deg, modulo 90): a peg turned more than a few
         degrees (~8 at the default sizes) does not fit the hole's clearance and rests on the rim."""
-        depth, offset, tilt = self._state(world)
-        yaw = yaw_error(yaw_of(world.body_pose(world.obj)[:3, :3]), self.layout.info["slot_yaw"], np.pi / 2)
+        depth, offset, tilt, yaw = self._state(world)
         return {"success": float(self.success(world)), "insert_depth_m": depth, "axis_offset_m": offset,
-                "tilt_deg": tilt, "yaw_err_deg": float(np.degrees(yaw))}
+                "tilt_deg": tilt, "yaw_err_deg": yaw}

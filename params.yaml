@@ -790,6 +790,16 @@ policy:
     residual: false
     tilt: true
     pooled_channels: []
+    yaw_classes:
+      bins: 0
+      range_deg: 45.0
+      channels:
+      - 32
+      - 64
+      - 128
+      - 128
+      weight: 1.0
+      readout: mode
   model:
     base_channels: 8
     channel_mults:

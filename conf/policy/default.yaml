@@ -33,6 +33,12 @@ rigid:
   residual: false               # add the per-pixel motion head (non-rigid parts)
   tilt: true                    # false: translation + yaw only (4 DoF); needs T_bc
   pooled_channels: []           # e.g. [32, 64, 128, 128]: a pooled CNN's twist added to the votes' mean; [] = off
+  yaw_classes:                  # the yaw as classification over bins (HL-Gauss targets) from a pooled CNN
+    bins: 0                     # 0 = off (the votes regress the yaw)
+    range_deg: 45.0             # bins centred on [-range, range] deg per prediction
+    channels: [32, 64, 128, 128]
+    weight: 1.0                 # x the cross-entropy
+    readout: mode               # mode (the likeliest bin) | mean (expected yaw) at prediction time
 model:                          # estimator.unet.UNet (appendix A: 48 base channels, 5 levels, dual head)
   base_channels: 8
   channel_mults: [1, 2, 4, 8, 8]

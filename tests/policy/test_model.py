@@ -141,14 +141,14 @@ TWIST = torch.tensor([[0.4, -0.3, 0.8, 1.5, -0.7, 2.0], [-1.0, 0.2, 0.1, -0.4, 0
 TILTED_UP = torch.tensor([[0.0, -0.8, 0.6], [0.6, 0.0, -0.8]], dtype=torch.float64)   # world up, camera frame
 
 
-def _rigid_label(setup, vertical_unit_deg=0.0, up=None, tilt=True):
+def _rigid_label(setup, vertical_unit_deg=0.0, up=None, tilt=True, **rigid):
     """A rigid-output model and a label x0 of two frames made by the known twists ``TWIST`` at the label's depth:
     (model's output, enc, batch, label depth x0, label x0)."""
     from dataclasses import replace
 
     pcfg, fs, norm, b = setup
     m = _model(pcfg, norm, head="gaussian", output="rigid",
-               rigid=replace(pcfg.rigid, vertical_unit_deg=vertical_unit_deg, tilt=tilt))
+               rigid=replace(pcfg.rigid, vertical_unit_deg=vertical_unit_deg, tilt=tilt, **rigid))
     batch = b.batch(np.arange(2))
     if up is not None:
         batch.up = up
@@ -366,3 +366,102 @@ def test_checkpoint_configs_from_before_the_output_option_are_the_field_output(s
     old = {k: v for k, v in to_dict(pcfg).items() if k not in ("output", "rigid")}
     assert policy_config_from_dict(old).output == "field"
     assert policy_config_from_dict(to_dict(pcfg)).output == pcfg.output == "rigid"
+
+
+def test_yaw_bins_targets_and_readouts():
+    """HL-Gauss targets: a distribution over the bins whose mean is the yaw inside the range, clamped to the range
+    beyond it; the mean readout of those targets' log-probabilities gives the yaw back, the mode its nearest bin."""
+    from motionfield.policy.model import YawBins
+
+    yb = YawBins(9, 4.0)                                            # centres -4, -3, ..., 4
+    assert torch.allclose(yb.centres, torch.arange(-4.0, 5.0, dtype=torch.float64))
+    yaw = torch.tensor([0.0, 1.3, -1.7, 9.0, -9.0])
+    p = yb.targets(yaw)
+    assert torch.allclose(p.sum(1), torch.ones(5, dtype=torch.float64))
+    assert torch.allclose(p[:3] @ yb.centres, yaw[:3].double(), atol=1e-3)     # unbiased inside the range
+    assert p[3].argmax() == 8 and p[4].argmax() == 0 and p[3, 8] > 0.5          # beyond it: the end bins
+    logits = p.float().clamp_min(1e-30).log()                     # finite, as a network's
+    assert torch.allclose(yb.readout(logits), (p @ yb.centres).float(), atol=1e-5)
+    assert torch.equal(yb.readout(logits, mode=True), torch.tensor([0.0, 1.0, -2.0, 4.0, -4.0]))
+    ce = yb.cross_entropy(logits, yaw)
+    assert ce.shape == (5,) and (ce <= yb.cross_entropy(torch.zeros_like(logits), yaw) + 1e-6).all()
+
+
+def test_yaw_classes_config_is_checked():
+    from motionfield.config import ConfigError
+    from motionfield.policy.config import YawClassesConfig
+
+    for bad in ({"bins": 1}, {"range_deg": 0.0}, {"range_deg": 200.0}, {"channels": []}, {"channels": [12]},
+                {"weight": -1.0}, {"readout": "median"}):
+        with pytest.raises(ConfigError, match="yaw_classes"):
+            YawClassesConfig(**bad)
+    assert load(["policy.rigid.yaw_classes.bins=21"]).policy.rigid.yaw_classes.bins == 21
+
+
+def test_a_yaw_classifier_replaces_the_votes_yaw(setup):
+    """``rigid.yaw_classes``: the twist's turn about up is the classifier's readout (none at the zero init), the
+    votes keep the translation and the tilt, and the twist loss leaves the yaw to the cross-entropy."""
+    from motionfield.policy.config import YawClassesConfig
+
+    yc = YawClassesConfig(bins=21, range_deg=60.0, channels=[8], readout="mean")
+    out, enc, batch, depth, x0 = _rigid_label(setup, vertical_unit_deg=10.0, up=TILTED_UP, yaw_classes=yc)
+    up = TILTED_UP.float()
+    votes = {"depth": depth, "twist": TWIST[:, :, None, None].expand(-1, -1, *depth.shape[2:]),
+             "yaw_logits": torch.zeros(2, 21)}
+    got = out.twist(votes, enc)
+    yaw_votes = (TWIST[:, 3:] * up).sum(1)
+    assert torch.allclose(got[:, :3], TWIST[:, :3]) and torch.allclose((got[:, 3:] * up).sum(1), torch.zeros(2),
+                                                                       atol=1e-6)
+    assert torch.allclose(got[:, 3:], TWIST[:, 3:] - yaw_votes[:, None] * up, atol=1e-6)     # the tilt is kept
+    # a classifier sure of the label's yaw gives the votes' twist back, and both losses are then small
+    sure = out.yaw_bins.targets(yaw_votes).float().clamp_min(1e-30).log()
+    votes["yaw_logits"] = sure
+    assert torch.allclose(out.twist(votes, enc), TWIST, atol=1e-3)
+    terms = out.loss_terms({"total": torch.tensor(0.0)}, votes, enc, x0, batch.mask_object)
+    assert terms["twist"] < 1e-6                                    # translation and tilt right, yaw not counted
+    wrong = dict(votes, yaw_logits=sure.flip(1))
+    wrong_terms = out.loss_terms({"total": torch.tensor(0.0)}, wrong, enc, x0, batch.mask_object)
+    assert wrong_terms["twist"] < 1e-6 and wrong_terms["yaw_ce"] > terms["yaw_ce"] + 1.0
+    assert wrong_terms["total"] == pytest.approx(float(wrong_terms["twist"] + wrong_terms["yaw_ce"]), rel=1e-5)
+    # the mode readout is used at prediction time only
+    two = torch.tensor([[0.0] * 19 + [2.0, 2.1], [0.0] * 21])
+    votes["yaw_logits"] = two
+    mode_out = _rigid_label(setup, vertical_unit_deg=10.0, up=TILTED_UP,
+                            yaw_classes=YawClassesConfig(bins=21, range_deg=60.0, channels=[8], readout="mode"))[0]
+    yaw = lambda t: (t[:, 3:] * up).sum(1)                                          # noqa: E731
+    assert torch.allclose(yaw(mode_out.twist(votes, enc)), yaw(out.twist(votes, enc)))
+    assert yaw(mode_out.twist(votes, enc, inference=True))[0] == pytest.approx(6.0)   # 60 deg / 10-deg units
+    assert yaw(out.twist(votes, enc, inference=True))[0] < 4.0
+
+
+@pytest.mark.parametrize("head", HEADS.names())
+def test_a_yaw_classifier_learns_the_labels_turn(setup, head):
+    """Trained on two frames that turn opposite ways, the classifier's readout takes each frame's sign and most
+    of its size (the U-Net's votes cannot supply a yaw: they are replaced)."""
+    from dataclasses import replace
+
+    from motionfield.policy.config import YawClassesConfig
+
+    pcfg, fs, norm, b = setup
+    yc = YawClassesConfig(bins=15, range_deg=30.0, channels=[8, 16])
+    m = _model(pcfg, norm, head=head, output="rigid",
+               rigid=replace(pcfg.rigid, vertical_unit_deg=5.0, yaw_classes=yc)).train()
+    assert m.head.yaw_cls is not None and m.head.pooled is None
+    batch = b.batch(np.array([0, 4]))
+    enc = m.encode(batch)
+    out = m.head.output
+    depth = encode_field(batch.field, enc, norm)[:, :1]
+    want = torch.tensor([3.0, -3.0])                                # +-15 deg in 5-deg units
+    twist = torch.cat([torch.zeros(2, 3), want[:, None] * enc.up.float()], 1)
+    batch.field = decode_field(torch.cat([depth, rigid_field(twist, out._points(depth, enc), enc.mask,
+                                                             norm.motion_scale_m, out.to_radians(enc))], 1),
+                               enc, norm)
+    opt = torch.optim.Adam(m.head.yaw_cls.parameters(), lr=3e-3)
+    for step in range(60):
+        terms = m(batch, torch.Generator().manual_seed(step))
+        opt.zero_grad()
+        terms["total"].backward()
+        opt.step()
+    x = enc.x if head == "gaussian" else torch.cat([enc.x, torch.zeros(2, 4, *enc.x.shape[2:])], 1)
+    got = out.yaw_bins.readout(m.head.yaw_cls(x).float())
+    assert (got * want > 0).all() and (got.abs() > 0.5 * want.abs()).all(), got

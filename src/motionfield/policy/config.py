@@ -187,6 +187,53 @@ class OptimConfig(AdamWConfig):
         check(self.schedule in LR_SCHEDULES, f"{p}.schedule", self.schedule, f"must be one of {list(LR_SCHEDULES)}")
 
 
+#: How a yaw classifier's distribution becomes the predicted yaw (``policy.rigid.yaw_classes.readout``).
+YAW_READOUTS: tuple[str, ...] = ("mean", "mode")
+
+
+@dataclass
+class YawClassesConfig:
+    """Yaw as classification (``policy.rigid.yaw_classes``): the rigid output's rotation about the world's vertical
+    comes from a pooled CNN's distribution over yaw bins instead of the votes' regression.
+
+    Why: a pooled CNN tells the sign of a task's turn from the view after a few thousand samples (insert: right
+    on 0.77 of held-out turning frames), while the regressed yaw stays on a plateau near zero for tens of
+    thousands of samples (README, Policy). Trained as classification against soft "HL-Gauss" targets (a Gaussian
+    of ``sigma = 0.75`` bin widths about the label's yaw, integrated over each bin; Farebrother et al. 2024,
+    "Stop regressing") the loss sees the turn's sign from the first step. The votes still give the translation
+    (and the tilt); the twist loss then leaves the yaw to this cross-entropy.
+
+    Attributes:
+        bins: number of bins, centred evenly on ``[-range_deg, range_deg]`` (odd counts have a bin at 0);
+            0 = off (the votes regress the yaw). Ignored by the ``field`` output.
+        range_deg: the largest yaw per prediction (deg; labels beyond it fall in the end bins): a task's fastest
+            turn over the policy's horizon (insert and rotate under 45 deg, the wrench up to 180).
+        channels: the classifier's CNN over the U-Net's input (per entry a 3x3 conv, GroupNorm(8), SiLU, 2x
+            max-pool; then global average pooling and a zero-initialised linear layer, so training starts from
+            a uniform distribution, i.e. no yaw). Each entry a multiple of 8.
+        weight: weight of the cross-entropy, added to the loss.
+        readout: at prediction time, ``mode`` (the most likely bin's centre) or ``mean`` (the distribution's
+            expected yaw, which is what training's field and twist losses see). Why ``mode``: an unsure
+            classifier's mean is pulled towards no turn; measured on insert's closed loop (oracle labels, 200
+            demos): median yaw left 15 deg with the mode, 20 with the mean (README, Policy).
+    """
+
+    bins: int = 0
+    range_deg: float = 45.0
+    channels: list[int] = field(default_factory=lambda: [32, 64, 128, 128])
+    weight: float = 1.0
+    readout: str = "mode"
+
+    def __post_init__(self) -> None:
+        p = "policy.rigid.yaw_classes"
+        check(self.bins == 0 or self.bins >= 2, f"{p}.bins", self.bins, "must be 0 (off) or >= 2")
+        check(0.0 < self.range_deg <= 180.0, f"{p}.range_deg", self.range_deg, "must be in (0, 180] degrees")
+        check(len(self.channels) >= 1 and all(int(c) > 0 and int(c) % 8 == 0 for c in self.channels),
+              f"{p}.channels", self.channels, "must be a non-empty list of positive multiples of 8")
+        check(self.weight >= 0, f"{p}.weight", self.weight, "must be >= 0")
+        check(self.readout in YAW_READOUTS, f"{p}.readout", self.readout, f"must be one of {list(YAW_READOUTS)}")
+
+
 @dataclass
 class RigidConfig:
     """The rigid output (``policy.output=rigid``): one twist ``[v, w]`` per object instead of a free field.
@@ -225,6 +272,7 @@ class RigidConfig:
             (insert's peg against its slot, modulo 90 deg) from the whole view. Each entry a multiple of 8. The
             diffusion head feeds it the U-Net's input too (observation and x_t, without the timestep). Measured on
             insert: a sharper field, not the turn (README, Policy).
+        yaw_classes: the yaw as classification (:class:`YawClassesConfig`; ``bins: 0`` = off).
     """
 
     rotation_unit_deg: float = 0.5
@@ -233,6 +281,7 @@ class RigidConfig:
     residual: bool = False
     tilt: bool = True
     pooled_channels: list[int] = field(default_factory=list)
+    yaw_classes: YawClassesConfig = field(default_factory=lambda: YawClassesConfig())
 
     def __post_init__(self) -> None:
         check(self.rotation_unit_deg > 0, "policy.rigid.rotation_unit_deg", self.rotation_unit_deg, "must be > 0")

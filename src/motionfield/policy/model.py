@@ -25,8 +25,9 @@ Outputs (registry ``OUTPUTS``, ``policy.output``): how the U-Net's heads become 
   the votes, applied about the object's centroid to every pixel's predicted 3D point, is the motion (plus the
   motion head as a per-pixel residual with ``policy.rigid.residual``). The twist is also supervised directly:
   masked Huber against the twist a weighted Kabsch fits to the label (``policy.rigid.twist_weight``). With
-  ``policy.rigid.pooled_channels`` a pooled CNN over the same input (:class:`PooledTwist`) adds its own twist to
-  the votes' mean.
+  ``policy.rigid.pooled_channels`` a pooled CNN over the same input (:class:`PooledCNN`) adds its own twist to
+  the votes' mean. With ``policy.rigid.yaw_classes.bins`` another pooled CNN classifies the yaw (the rotation
+  about the world's vertical) over bins, and its readout replaces the votes' yaw (:class:`YawBins`).
 """
 from __future__ import annotations
 
@@ -170,8 +171,9 @@ class FieldOutput(ABC):
         return {"depth": 1, "motion": 3}
 
     @abstractmethod
-    def __call__(self, raw: dict[str, torch.Tensor], enc: Encoded) -> torch.Tensor:
-        """x0 (B,4,h,w) float32 of the U-Net's outputs ``raw``."""
+    def __call__(self, raw: dict[str, torch.Tensor], enc: Encoded, inference: bool = False) -> torch.Tensor:
+        """x0 (B,4,h,w) float32 of the U-Net's outputs ``raw`` (``inference``: at prediction time, not in the
+        loss)."""
 
     def loss_terms(self, terms: dict[str, torch.Tensor], raw: dict[str, torch.Tensor], enc: Encoded,
                    x0: torch.Tensor, loss_mask: torch.Tensor) -> dict[str, torch.Tensor]:
@@ -186,7 +188,7 @@ OUTPUTS: Registry[FieldOutput] = Registry("policy output")
 class DenseOutput(FieldOutput):
     """The depth and motion heads are x0 (the paper)."""
 
-    def __call__(self, raw, enc):
+    def __call__(self, raw, enc, inference=False):
         return torch.cat([raw["depth"], raw["motion"]], dim=1).float()
 
 
@@ -199,6 +201,8 @@ class RigidOutput(FieldOutput):
         super().__init__(cfg, norm)
         self.rotation_unit = math.radians(cfg.rigid.rotation_unit_deg)
         self.vertical_unit = math.radians(cfg.rigid.vertical_unit_deg or cfg.rigid.rotation_unit_deg)
+        yc = cfg.rigid.yaw_classes
+        self.yaw_bins = YawBins(yc.bins, math.radians(yc.range_deg) / self.vertical_unit) if yc.bins else None
 
     def to_units(self, enc: Encoded) -> torch.Tensor:
         """B,3,3: rotation vector (radians, camera frame) -> normalised units (:func:`rotation_units`)."""
@@ -230,16 +234,28 @@ class RigidOutput(FieldOutput):
         w = twist[:, 3:]
         return torch.cat([twist[:, :3], (w * up).sum(1, keepdim=True) * up], dim=1)
 
-    def twist(self, raw: dict[str, torch.Tensor], enc: Encoded) -> torch.Tensor:
-        """B,6 predicted twist: the votes' masked mean (+ the pooled encoder's twist), kept upright."""
+    def _without_yaw(self, twist: torch.Tensor, enc: Encoded) -> tuple[torch.Tensor, torch.Tensor]:
+        """``twist`` (B,6) with its rotation about the vertical removed, and that yaw (B, in vertical units)."""
+        up = enc.up.to(twist.dtype)
+        yaw = (twist[:, 3:] * up).sum(1)
+        return torch.cat([twist[:, :3], twist[:, 3:] - yaw[:, None] * up], dim=1), yaw
+
+    def twist(self, raw: dict[str, torch.Tensor], enc: Encoded, inference: bool = False) -> torch.Tensor:
+        """B,6 predicted twist: the votes' masked mean (+ the pooled encoder's twist), its yaw replaced by the yaw
+        classifier's readout when there is one, kept upright."""
         twist = _masked_mean(raw["twist"].float(), enc.mask)
         if "twist_pooled" in raw:
             twist = twist + raw["twist_pooled"].float()
+        if self.yaw_bins is not None:
+            mode = inference and self.cfg.rigid.yaw_classes.readout == "mode"
+            yaw = self.yaw_bins.readout(raw["yaw_logits"].float(), mode)
+            twist = self._without_yaw(twist, enc)[0] + torch.cat([torch.zeros_like(twist[:, :3]),
+                                                                  yaw[:, None] * enc.up.to(twist.dtype)], dim=1)
         return self.upright(twist, enc)
 
-    def __call__(self, raw, enc):
+    def __call__(self, raw, enc, inference=False):
         depth = raw["depth"].float()
-        twist = self.twist(raw, enc)
+        twist = self.twist(raw, enc, inference)
         motion = rigid_field(twist, self._points(depth, enc), enc.mask, self.norm.motion_scale_m,
                              self.to_radians(enc))
         if self.cfg.rigid.residual:
@@ -263,23 +279,65 @@ class RigidOutput(FieldOutput):
             return twist.float(), w.sum(1) >= 3
 
     def loss_terms(self, terms, raw, enc, x0, loss_mask):
-        if self.cfg.rigid.twist_weight == 0:
+        """+ ``twist`` (masked Huber of the twist, without its yaw when the yaw is classified) and ``yaw_ce`` (the
+        yaw classifier's cross-entropy), each weighted into ``total``; samples without a label twist count in
+        neither."""
+        yc = self.cfg.rigid.yaw_classes
+        if self.cfg.rigid.twist_weight == 0 and (self.yaw_bins is None or yc.weight == 0):
             return terms
         pred = self.twist(raw, enc)
         target, ok = self.label_twist(x0, enc, loss_mask, raw["depth"])
         target = self.upright(target, enc)
+        n = ok.sum().clamp_min(1)
+        out = dict(terms)
+        if self.yaw_bins is not None:
+            (pred, _), (target, yaw) = self._without_yaw(pred, enc), self._without_yaw(target, enc)
+            out["yaw_ce"] = (self.yaw_bins.cross_entropy(raw["yaw_logits"].float(), yaw) * ok).sum() / n
+            out["total"] = out["total"] + yc.weight * out["yaw_ce"]
         h = F.huber_loss(pred, target, reduction="none", delta=self.cfg.loss.huber_delta).sum(1)
-        twist = (h * ok).sum() / ok.sum().clamp_min(1)
-        return {**terms, "twist": twist, "total": terms["total"] + self.cfg.rigid.twist_weight * twist}
+        out["twist"] = (h * ok).sum() / n
+        out["total"] = out["total"] + self.cfg.rigid.twist_weight * out["twist"]
+        return out
+
+
+class YawBins:
+    """Yaw as classification over ``bins`` bins centred evenly on ``[-half_range, half_range]`` (vertical units):
+    soft "HL-Gauss" targets and the readouts (``policy.rigid.yaw_classes``)."""
+
+    #: the targets' Gaussian std, in bin widths (Farebrother et al. 2024)
+    SIGMA_BINS = 0.75
+
+    def __init__(self, bins: int, half_range: float):
+        self.centres = torch.linspace(-half_range, half_range, bins, dtype=torch.float64)
+        self.width = 2.0 * half_range / (bins - 1)
+        self.edges = torch.cat([self.centres - self.width / 2, self.centres[-1:] + self.width / 2])
+
+    def targets(self, yaw: torch.Tensor) -> torch.Tensor:
+        """B,bins: the mass of N(yaw, (SIGMA_BINS x width)^2) in each bin, renormalised over the bins (a yaw
+        beyond the range is clamped to it first)."""
+        lo, hi = float(self.edges[0]), float(self.edges[-1])
+        y = yaw.double().clamp(lo, hi)[:, None]
+        cdf = torch.special.ndtr((self.edges.to(y.device)[None] - y) / (self.SIGMA_BINS * self.width))
+        p = cdf[:, 1:] - cdf[:, :-1]
+        return p / p.sum(1, keepdim=True).clamp_min(1e-12)
+
+    def cross_entropy(self, logits: torch.Tensor, yaw: torch.Tensor) -> torch.Tensor:
+        """B: cross-entropy of ``logits`` (B,bins) against the soft targets of ``yaw`` (B)."""
+        return -(self.targets(yaw).to(logits.dtype) * F.log_softmax(logits, dim=1)).sum(1)
+
+    def readout(self, logits: torch.Tensor, mode: bool = False) -> torch.Tensor:
+        """B yaw: the distribution's mean (differentiable) or, with ``mode``, the likeliest bin's centre."""
+        c = self.centres.to(device=logits.device, dtype=logits.dtype)
+        return c[logits.argmax(1)] if mode else F.softmax(logits, dim=1) @ c
 
 
 # ------------------------------------------------------------------------------------------------- heads
-class PooledTwist(nn.Module):
-    """A CNN from the U-Net's input to one twist (B,6): per entry of ``channels`` a 3x3 conv, GroupNorm(8), SiLU
-    and a 2x max-pool, then global average pooling and a linear layer initialised at zero (``policy.rigid.
-    pooled_channels``)."""
+class PooledCNN(nn.Module):
+    """A CNN from the U-Net's input to ``out_features`` numbers: per entry of ``channels`` a 3x3 conv,
+    GroupNorm(8), SiLU and a 2x max-pool, then global average pooling and a linear layer initialised at zero
+    (``policy.rigid.pooled_channels``: one twist, B,6; ``policy.rigid.yaw_classes``: the yaw bins' logits)."""
 
-    def __init__(self, in_channels: int, channels: list[int]):
+    def __init__(self, in_channels: int, channels: list[int], out_features: int = 6):
         super().__init__()
         layers: list[nn.Module] = []
         c_in = in_channels
@@ -287,7 +345,7 @@ class PooledTwist(nn.Module):
             layers += [nn.Conv2d(c_in, c, 3, padding=1), nn.GroupNorm(8, c), nn.SiLU(), nn.MaxPool2d(2)]
             c_in = c
         self.features = nn.Sequential(*layers, nn.AdaptiveAvgPool2d(1), nn.Flatten())
-        self.out = nn.Linear(c_in, 6)
+        self.out = nn.Linear(c_in, out_features)
         nn.init.zeros_(self.out.weight)
         nn.init.zeros_(self.out.bias)
 
@@ -302,18 +360,24 @@ class PolicyHead(nn.Module, ABC):
         super().__init__()
         self.cfg = cfg
         self.output = output
-        pooled = cfg.rigid.pooled_channels if cfg.output == "rigid" else []
-        self.pooled = PooledTwist(self.unet_in_channels(in_channels), pooled) if pooled else None
+        rigid = cfg.output == "rigid"
+        pooled, yc = cfg.rigid.pooled_channels if rigid else [], cfg.rigid.yaw_classes
+        self.pooled = PooledCNN(self.unet_in_channels(in_channels), pooled) if pooled else None
+        self.yaw_cls = (PooledCNN(self.unet_in_channels(in_channels), yc.channels, yc.bins)
+                        if rigid and yc.bins else None)
 
     def unet_in_channels(self, in_channels: int) -> int:
         """Channels of the U-Net's input (the observation's, plus x_t for diffusion)."""
         return in_channels
 
     def backbone(self, x: torch.Tensor, t: torch.Tensor | None = None) -> dict[str, torch.Tensor]:
-        """The U-Net's named outputs of its input ``x`` (+ ``twist_pooled`` B,6 with the pooled encoder)."""
+        """The U-Net's named outputs of its input ``x`` (+ ``twist_pooled`` B,6 with the pooled encoder,
+        ``yaw_logits`` B,bins with the yaw classifier)."""
         raw = self.unet(x) if t is None else self.unet(x, t)
         if self.pooled is not None:
             raw["twist_pooled"] = self.pooled(x)
+        if self.yaw_cls is not None:
+            raw["yaw_logits"] = self.yaw_cls(x)
         return raw
 
     @abstractmethod
@@ -343,7 +407,7 @@ class GaussianHead(PolicyHead):
         return self.output.loss_terms(terms, raw, enc, x0, loss_mask)
 
     def sample(self, enc, generator):
-        return self.output(self.backbone(enc.x), enc) * enc.mask
+        return self.output(self.backbone(enc.x), enc, inference=True) * enc.mask
 
 
 def _randn(shape: tuple[int, ...], generator: torch.Generator | None, device: torch.device) -> torch.Tensor:
@@ -377,7 +441,7 @@ class DiffusionHead(PolicyHead):
         return self.backbone(torch.cat([enc.x, x_t.to(enc.x.dtype)], dim=1), t)
 
     def _denoise(self, enc: Encoded, x_t: torch.Tensor, t: torch.Tensor) -> torch.Tensor:
-        return self.output(self._raw(enc, x_t, t), enc)
+        return self.output(self._raw(enc, x_t, t), enc, inference=True)
 
     def loss(self, enc, x0, loss_mask, generator):
         B = x0.shape[0]

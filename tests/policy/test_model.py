@@ -369,8 +369,9 @@ def test_checkpoint_configs_from_before_the_output_option_are_the_field_output(s
 
 
 def test_yaw_bins_targets_and_readouts():
-    """HL-Gauss targets: a distribution over the bins whose mean is the yaw inside the range, clamped to the range
-    beyond it; the mean readout of those targets' log-probabilities gives the yaw back, the mode its nearest bin."""
+    """HL-Gauss targets: a distribution over the bins whose mean is the yaw away from the end bins, clamped to the
+    range beyond it; the mean readout of those targets' log-probabilities gives their mean back, the mode the
+    nearest bin (of tied bins the one nearest 0)."""
     from motionfield.policy.model import YawBins
 
     yb = YawBins(9, 4.0)                                            # centres -4, -3, ..., 4
@@ -378,20 +379,23 @@ def test_yaw_bins_targets_and_readouts():
     yaw = torch.tensor([0.0, 1.3, -1.7, 9.0, -9.0])
     p = yb.targets(yaw)
     assert torch.allclose(p.sum(1), torch.ones(5, dtype=torch.float64))
-    assert torch.allclose(p[:3] @ yb.centres, yaw[:3].double(), atol=1e-3)     # unbiased inside the range
+    assert torch.allclose(p[:3] @ yb.centres, yaw[:3].double(), atol=1e-3)     # unbiased away from the ends
     assert p[3].argmax() == 8 and p[4].argmax() == 0 and p[3, 8] > 0.5          # beyond it: the end bins
     logits = p.float().clamp_min(1e-30).log()                     # finite, as a network's
     assert torch.allclose(yb.readout(logits), (p @ yb.centres).float(), atol=1e-5)
     assert torch.equal(yb.readout(logits, mode=True), torch.tensor([0.0, 1.0, -2.0, 4.0, -4.0]))
-    ce = yb.cross_entropy(logits, yaw)
-    assert ce.shape == (5,) and (ce <= yb.cross_entropy(torch.zeros_like(logits), yaw) + 1e-6).all()
+    entropy = -(p * p.clamp_min(1e-30).log()).sum(1)
+    assert torch.allclose(yb.cross_entropy(logits, yaw).double(), entropy, atol=1e-4)   # minimal at the targets
+    assert (yb.cross_entropy(logits.roll(1, 1), yaw).double() > entropy + 0.1).all()
+    assert torch.equal(yb.readout(torch.zeros(2, 9), mode=True), torch.zeros(2))       # uniform: no turn
+    assert yb.readout(torch.tensor([[0.0, 0, 5, 0, 0, 0, 0, 5, 0]]), mode=True) == -2.0  # tie: the one nearer 0
 
 
 def test_yaw_classes_config_is_checked():
     from motionfield.config import ConfigError
     from motionfield.policy.config import YawClassesConfig
 
-    for bad in ({"bins": 1}, {"range_deg": 0.0}, {"range_deg": 200.0}, {"channels": []}, {"channels": [12]},
+    for bad in ({"bins": 1}, {"bins": 20}, {"range_deg": 0.0}, {"range_deg": 200.0}, {"channels": []}, {"channels": [12]},
                 {"weight": -1.0}, {"readout": "median"}):
         with pytest.raises(ConfigError, match="yaw_classes"):
             YawClassesConfig(**bad)
@@ -465,3 +469,49 @@ def test_a_yaw_classifier_learns_the_labels_turn(setup, head):
     x = enc.x if head == "gaussian" else torch.cat([enc.x, torch.zeros(2, 4, *enc.x.shape[2:])], 1)
     got = out.yaw_bins.readout(m.head.yaw_cls(x).float())
     assert (got * want > 0).all() and (got.abs() > 0.5 * want.abs()).all(), got
+
+
+def test_yaw_classes_alone_are_a_loss_and_an_upright_policy_turns_by_the_readout_only(setup):
+    """With ``twist_weight: 0`` the cross-entropy is still trained (the twist term is not); with ``tilt: false``
+    the twist's rotation is the readout about up, and the twist loss sees the translation only."""
+    from motionfield.policy.config import YawClassesConfig
+
+    yc = YawClassesConfig(bins=21, range_deg=60.0, channels=[8], readout="mean")
+    out, enc, batch, depth, x0 = _rigid_label(setup, vertical_unit_deg=10.0, up=TILTED_UP, tilt=False,
+                                             twist_weight=0.0, yaw_classes=yc)
+    up = TILTED_UP.float()
+    logits = torch.randn(2, 21, generator=torch.Generator().manual_seed(0))
+    raw = {"depth": depth, "twist": TWIST[:, :, None, None].expand(-1, -1, *depth.shape[2:]), "yaw_logits": logits}
+    got = out.twist(raw, enc)
+    assert torch.allclose(got[:, :3], TWIST[:, :3])
+    assert torch.allclose(got[:, 3:], out.yaw_bins.readout(logits)[:, None] * up, atol=1e-6)   # no tilt left
+    terms = out.loss_terms({"total": torch.tensor(1.0)}, raw, enc, x0, batch.mask_object)
+    assert terms["yaw_ce"] > 0 and terms["twist"] < 1e-6                 # translation right, rotation not counted
+    assert terms["total"] == pytest.approx(1.0 + float(terms["yaw_ce"]), rel=1e-6)   # twist weighted 0
+    off = _rigid_label(setup, vertical_unit_deg=10.0, up=TILTED_UP, tilt=False, twist_weight=0.0,
+                       yaw_classes=YawClassesConfig(bins=21, channels=[8], weight=0.0))[0]
+    assert set(off.loss_terms({"total": torch.tensor(1.0)}, raw, enc, x0, batch.mask_object)) == {"total"}
+
+
+@pytest.mark.parametrize("head", HEADS.names())
+def test_predictions_use_the_configured_yaw_readout(setup, head):
+    """``Policy.predict``'s field turns by the mode's bin (``readout: mode``), not by the mean the loss uses."""
+    from dataclasses import replace
+
+    from motionfield.policy.config import YawClassesConfig
+    from motionfield.policy.train import rotation_errors
+
+    pcfg, fs, norm, b = setup
+    batch = b.batch(np.arange(2))
+    yaws = {}
+    for readout in ("mode", "mean"):
+        yc = YawClassesConfig(bins=7, range_deg=30.0, channels=[8], readout=readout)
+        m = _model(pcfg, norm, head=head, output="rigid",
+                   rigid=replace(pcfg.rigid, vertical_unit_deg=5.0, tilt=False, yaw_classes=yc))
+        with torch.no_grad():                             # logits independent of the input: bins at -30 .. 30 deg
+            m.head.yaw_cls.out.weight.zero_()
+            m.head.yaw_cls.out.bias.copy_(torch.tensor([0.0, 0, 0, 0, 0, 2.0, 2.5]))
+        field = m.predict(batch, torch.Generator().manual_seed(0))
+        yaws[readout] = rotation_errors(field, field, batch.mask_object, batch.K, batch.up)[3]
+    assert torch.allclose(yaws["mode"], torch.full((2,), 30.0, dtype=torch.float64), atol=1e-3)
+    assert (yaws["mean"] < 25.0).all() and (yaws["mean"] > 10.0).all()

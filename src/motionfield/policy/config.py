@@ -196,26 +196,31 @@ class YawClassesConfig:
     """Yaw as classification (``policy.rigid.yaw_classes``): the rigid output's rotation about the world's vertical
     comes from a pooled CNN's distribution over yaw bins instead of the votes' regression.
 
-    Why: a pooled CNN tells the sign of a task's turn from the view after a few thousand samples (insert: right
-    on 0.77 of held-out turning frames), while the regressed yaw stays on a plateau near zero for tens of
-    thousands of samples (README, Policy). Trained as classification against soft "HL-Gauss" targets (a Gaussian
-    of ``sigma = 0.75`` bin widths about the label's yaw, integrated over each bin; Farebrother et al. 2024,
-    "Stop regressing") the loss sees the turn's sign from the first step. The votes still give the translation
-    (and the tilt); the twist loss then leaves the yaw to this cross-entropy.
+    Why: a pooled CNN tells the sign of insert's turn from the view (right on 0.77 of held-out turning frames
+    after 48k samples), while the policy's regressed yaw stays near zero. Trained as classification against soft
+    "HL-Gauss" targets (a Gaussian of ``sigma = 0.75`` bin widths about the label's yaw, integrated over each bin;
+    Farebrother et al. 2024, "Stop regressing"), the loss scores the turn's sign, not its size against a Huber
+    dominated by still frames. Measured on insert, it leaves the same plateau after ~50-100k samples and then
+    learns more of the turn than the regression (README, Policy). The votes still give the translation (and the
+    tilt); the twist loss then leaves the yaw to this cross-entropy.
 
     Attributes:
-        bins: number of bins, centred evenly on ``[-range_deg, range_deg]`` (odd counts have a bin at 0);
+        bins: number of bins, centred evenly on ``[-range_deg, range_deg]``, odd (so one bin is "no turn");
             0 = off (the votes regress the yaw). Ignored by the ``field`` output.
-        range_deg: the largest yaw per prediction (deg; labels beyond it fall in the end bins): a task's fastest
-            turn over the policy's horizon (insert and rotate under 45 deg, the wrench up to 180).
+        range_deg: the largest yaw per prediction (deg; labels beyond it fall in the end bins): a bin or two above
+            a task's fastest turn over the policy's horizon (insert and rotate under 45 deg, the wrench up to
+            180), since the soft targets' mean is pulled inwards within ~1.5 bins of the ends. The bins do not
+            wrap: at 180, +-180 deg (one rotation) fall in opposite end bins.
         channels: the classifier's CNN over the U-Net's input (per entry a 3x3 conv, GroupNorm(8), SiLU, 2x
             max-pool; then global average pooling and a zero-initialised linear layer, so training starts from
-            a uniform distribution, i.e. no yaw). Each entry a multiple of 8.
+            a uniform distribution, i.e. no yaw). Each entry a multiple of 8. With ``pooled_channels`` as well,
+            the classifier's yaw replaces the pooled twist's too.
         weight: weight of the cross-entropy, added to the loss.
         readout: at prediction time, ``mode`` (the most likely bin's centre) or ``mean`` (the distribution's
-            expected yaw, which is what training's field and twist losses see). Why ``mode``: an unsure
-            classifier's mean is pulled towards no turn; measured on insert's closed loop (oracle labels, 200
-            demos): median yaw left 15 deg with the mode, 20 with the mean (README, Policy).
+            expected yaw, which is what training's field loss sees; the twist loss leaves the yaw to the
+            cross-entropy). Why ``mode``: an unsure classifier's mean is pulled towards no turn; measured on
+            insert's closed loop (oracle labels, 200 demos): median yaw left 15 deg with the mode, 20 with the mean
+            (README, Policy).
     """
 
     bins: int = 0
@@ -226,7 +231,8 @@ class YawClassesConfig:
 
     def __post_init__(self) -> None:
         p = "policy.rigid.yaw_classes"
-        check(self.bins == 0 or self.bins >= 2, f"{p}.bins", self.bins, "must be 0 (off) or >= 2")
+        check(self.bins == 0 or (self.bins >= 3 and self.bins % 2 == 1), f"{p}.bins", self.bins,
+              "must be 0 (off) or odd and >= 3 (one bin at no turn)")
         check(0.0 < self.range_deg <= 180.0, f"{p}.range_deg", self.range_deg, "must be in (0, 180] degrees")
         check(len(self.channels) >= 1 and all(int(c) > 0 and int(c) % 8 == 0 for c in self.channels),
               f"{p}.channels", self.channels, "must be a non-empty list of positive multiples of 8")

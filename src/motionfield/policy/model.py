@@ -230,9 +230,8 @@ class RigidOutput(FieldOutput):
         false (the unit matrix is diagonal in the vertical / horizontal split, so projecting units is exact)."""
         if self.cfg.rigid.tilt:
             return twist
-        up = enc.up.to(twist.dtype)
-        w = twist[:, 3:]
-        return torch.cat([twist[:, :3], (w * up).sum(1, keepdim=True) * up], dim=1)
+        yaw = self._without_yaw(twist, enc)[1]
+        return torch.cat([twist[:, :3], yaw[:, None] * enc.up.to(twist.dtype)], dim=1)
 
     def _without_yaw(self, twist: torch.Tensor, enc: Encoded) -> tuple[torch.Tensor, torch.Tensor]:
         """``twist`` (B,6) with its rotation about the vertical removed, and that yaw (B, in vertical units)."""
@@ -241,16 +240,15 @@ class RigidOutput(FieldOutput):
         return torch.cat([twist[:, :3], twist[:, 3:] - yaw[:, None] * up], dim=1), yaw
 
     def twist(self, raw: dict[str, torch.Tensor], enc: Encoded, inference: bool = False) -> torch.Tensor:
-        """B,6 predicted twist: the votes' masked mean (+ the pooled encoder's twist), its yaw replaced by the yaw
-        classifier's readout when there is one, kept upright."""
+        """B,6 predicted twist: the votes' masked mean (+ the pooled encoder's twist), kept upright. With a yaw
+        classifier its readout (``mode`` only when ``inference``) replaces the yaw of both."""
         twist = _masked_mean(raw["twist"].float(), enc.mask)
         if "twist_pooled" in raw:
             twist = twist + raw["twist_pooled"].float()
         if self.yaw_bins is not None:
             mode = inference and self.cfg.rigid.yaw_classes.readout == "mode"
-            yaw = self.yaw_bins.readout(raw["yaw_logits"].float(), mode)
-            twist = self._without_yaw(twist, enc)[0] + torch.cat([torch.zeros_like(twist[:, :3]),
-                                                                  yaw[:, None] * enc.up.to(twist.dtype)], dim=1)
+            yaw = self.yaw_bins.readout(raw["yaw_logits"].float(), mode) - self._without_yaw(twist, enc)[1]
+            twist = twist + torch.cat([torch.zeros_like(twist[:, :3]), yaw[:, None] * enc.up.to(twist.dtype)], dim=1)
         return self.upright(twist, enc)
 
     def __call__(self, raw, enc, inference=False):
@@ -326,9 +324,13 @@ class YawBins:
         return -(self.targets(yaw).to(logits.dtype) * F.log_softmax(logits, dim=1)).sum(1)
 
     def readout(self, logits: torch.Tensor, mode: bool = False) -> torch.Tensor:
-        """B yaw: the distribution's mean (differentiable) or, with ``mode``, the likeliest bin's centre."""
+        """B yaw: the distribution's mean (differentiable) or, with ``mode``, the likeliest bin's centre (of tied
+        bins the one nearest 0, so a uniform distribution, the zero-initialised classifier's, means no turn)."""
         c = self.centres.to(device=logits.device, dtype=logits.dtype)
-        return c[logits.argmax(1)] if mode else F.softmax(logits, dim=1) @ c
+        if not mode:
+            return F.softmax(logits, dim=1) @ c
+        best = logits == logits.amax(1, keepdim=True)
+        return c[torch.where(best, -c.abs()[None], torch.full_like(logits, -math.inf)).argmax(1)]
 
 
 # ------------------------------------------------------------------------------------------------- heads
@@ -361,7 +363,8 @@ class PolicyHead(nn.Module, ABC):
         self.cfg = cfg
         self.output = output
         rigid = cfg.output == "rigid"
-        pooled, yc = cfg.rigid.pooled_channels if rigid else [], cfg.rigid.yaw_classes
+        pooled = cfg.rigid.pooled_channels if rigid else []
+        yc = cfg.rigid.yaw_classes
         self.pooled = PooledCNN(self.unet_in_channels(in_channels), pooled) if pooled else None
         self.yaw_cls = (PooledCNN(self.unet_in_channels(in_channels), yc.channels, yc.bins)
                         if rigid and yc.bins else None)

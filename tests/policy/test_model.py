@@ -395,8 +395,8 @@ def test_yaw_classes_config_is_checked():
     from motionfield.config import ConfigError
     from motionfield.policy.config import YawClassesConfig
 
-    for bad in ({"bins": 1}, {"bins": 20}, {"range_deg": 0.0}, {"range_deg": 200.0}, {"channels": []}, {"channels": [12]},
-                {"weight": -1.0}, {"readout": "median"}):
+    for bad in ({"bins": 1}, {"bins": 20}, {"range_deg": 0.0}, {"range_deg": 200.0}, {"channels": []},
+                {"channels": [12]}, {"weight": -1.0}, {"readout": "median"}):
         with pytest.raises(ConfigError, match="yaw_classes"):
             YawClassesConfig(**bad)
     assert load(["policy.rigid.yaw_classes.bins=21"]).policy.rigid.yaw_classes.bins == 21

@@ -230,14 +230,17 @@ class RigidOutput(FieldOutput):
         false (the unit matrix is diagonal in the vertical / horizontal split, so projecting units is exact)."""
         if self.cfg.rigid.tilt:
             return twist
-        yaw = self._without_yaw(twist, enc)[1]
-        return torch.cat([twist[:, :3], yaw[:, None] * enc.up.to(twist.dtype)], dim=1)
+        return torch.cat([twist[:, :3], self._yaw(twist, enc)[:, None] * enc.up.to(twist.dtype)], dim=1)
+
+    @staticmethod
+    def _yaw(twist: torch.Tensor, enc: Encoded) -> torch.Tensor:
+        """B: the rotation of ``twist`` (B,6) about the vertical, in vertical units."""
+        return (twist[:, 3:] * enc.up.to(twist.dtype)).sum(1)
 
     def _without_yaw(self, twist: torch.Tensor, enc: Encoded) -> tuple[torch.Tensor, torch.Tensor]:
         """``twist`` (B,6) with its rotation about the vertical removed, and that yaw (B, in vertical units)."""
-        up = enc.up.to(twist.dtype)
-        yaw = (twist[:, 3:] * up).sum(1)
-        return torch.cat([twist[:, :3], twist[:, 3:] - yaw[:, None] * up], dim=1), yaw
+        yaw = self._yaw(twist, enc)
+        return torch.cat([twist[:, :3], twist[:, 3:] - yaw[:, None] * enc.up.to(twist.dtype)], dim=1), yaw
 
     def twist(self, raw: dict[str, torch.Tensor], enc: Encoded, inference: bool = False) -> torch.Tensor:
         """B,6 predicted twist: the votes' masked mean (+ the pooled encoder's twist), kept upright. With a yaw
@@ -247,7 +250,7 @@ class RigidOutput(FieldOutput):
             twist = twist + raw["twist_pooled"].float()
         if self.yaw_bins is not None:
             mode = inference and self.cfg.rigid.yaw_classes.readout == "mode"
-            yaw = self.yaw_bins.readout(raw["yaw_logits"].float(), mode) - self._without_yaw(twist, enc)[1]
+            yaw = self.yaw_bins.readout(raw["yaw_logits"].float(), mode) - self._yaw(twist, enc)
             twist = twist + torch.cat([torch.zeros_like(twist[:, :3]), yaw[:, None] * enc.up.to(twist.dtype)], dim=1)
         return self.upright(twist, enc)
 

@@ -781,6 +781,7 @@ policy:
   crop_min_px: 16
   intrinsics_map: full
   horizon: 5
+  horizon_snap_px: 2.0
   output: rigid
   seed: -1
   rigid:

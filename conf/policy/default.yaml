@@ -23,6 +23,8 @@ crop_margin: 0.15
 crop_min_px: 16
 intrinsics_map: full            # full | coords | inv_focal | none
 horizon: 5                      # predict the motion horizon x label.stride frames ahead (labels composed)
+horizon_snap_px: 2.0            # a chained track landing between labeled pixels takes the nearest within this
+                                # (0 = exact pixels only: the sparse direct labels lost most of their fast frames)
 output: rigid                   # field (every pixel's motion, the paper) | rigid (pooled SE(3) twist votes
                                 # evaluated at the predicted points; our addition, see policy/config.py)
 seed: -1                        # training seed (init, batches, augmentation, val split); -1 = run.seed

@@ -307,3 +307,33 @@ def test_labels_open_lazily_and_frame_one_video_at_a_time(tmp_path, monkeypatch)
     (folder / f"{man['videos'][1]}.npz").unlink()
     with pytest.raises(D.LabelFormatError, match=f"{man['videos'][1]}.npz: labeled video file does not exist"):
         D.open_labels(folder)                                                  # up front, naming the file
+
+
+def test_composed_labels_snap_to_the_nearest_labeled_pixel_of_a_sparse_label():
+    from motionfield.policy.data import compose_fields
+
+    # a translation of one pixel right per label (0.05 m at z = 0.5, f = 10), labeled on a checkerboard: the
+    # direct method's sparse tracks. Exact landing pixels lose half the tracks at each hop; snapping keeps them.
+    K = np.array([[10.0, 0, 7.5], [0, 10.0, 5.5], [0, 0, 1]])
+    J, H, W = 3, 12, 16
+    v, u = np.mgrid[0:H, 0:W]
+    valid = np.stack([((u + v) % 2 == 0) & (u >= 2) & (u < 12) & (v >= 2) & (v < 10)] * J)   # 40 pixels each
+    fields = np.zeros((J, 4, H, W), np.float32)
+    fields[:, 0], fields[:, 1] = 0.5, 0.05
+    fields *= valid[:, None]
+    f0, v0 = compose_fields(fields, valid, K)
+    f1, v1 = compose_fields(fields, valid, K, snap_px=1.0)
+    assert v0.sum() == 0                        # every hop lands on an unlabeled pixel
+    assert v1.sum() == 32 and (v1 <= valid[0]).all()   # all but the starts within 2 px of the right edge
+    np.testing.assert_allclose(f1[1][v1], 0.15, atol=1e-6)          # three hops of one pixel, exactly
+    np.testing.assert_allclose(f1[2:][:, v1], 0.0, atol=1e-6)
+    # the snap does not bridge a gap wider than its radius: the starts at u = 10, 11 land 1.4-2 px past the
+    # label's last column at the second hop, dropped at 1 px, kept at 2 px
+    assert not v1[:, 10:].any() and compose_fields(fields, valid, K, snap_px=2.0)[1][:, 10:].any()
+
+
+def test_horizon_snap_is_a_config_option():
+    from motionfield.config import ConfigError
+
+    with pytest.raises(ConfigError, match="horizon_snap_px"):
+        replace(CFG, horizon_snap_px=-1.0)

@@ -372,6 +372,13 @@ class PolicyConfig:
             speed). A demonstration stands still for a few frames at every via point of its path; one-frame
             labels are ~0 there, so a policy of the current state stalls the robot where the human paused.
             Labels farther ahead keep a direction there and average out the per-step noise of the labels.
+        horizon_snap_px: composing the horizon, a chained track that lands on a pixel without a label takes the
+            motion of the nearest labeled pixel within this many pixels of the labels' resolution (0 = the
+            landing pixel only, the behaviour before session 23). The direct method labels only the ~40% of the
+            mask where its tracks pass the checks, so with 0 most of its chained tracks die between two tracks
+            and its frames fall under ``train.min_valid_pixels``, the fast ones first (push's direct labels kept
+            112 of 236 frames of 4 videos with at least 30 labeled pixels, 226 with 2 px; the estimator's dense
+            labels 236 either way).
         output: how the U-Net's output becomes the motion (``policy.model.OUTPUTS``): ``field`` = it predicts
             every pixel's motion (the paper); ``rigid`` = it predicts, at every object pixel, a vote for one SE(3)
             twist of the object about its centroid; the masked mean of the votes, evaluated at every pixel's
@@ -402,6 +409,7 @@ class PolicyConfig:
     crop_min_px: int = 16
     intrinsics_map: str = "full"
     horizon: int = 5
+    horizon_snap_px: float = 2.0
     output: str = "rigid"
     rigid: RigidConfig = field(default_factory=lambda: RigidConfig())
     seed: int = -1
@@ -426,6 +434,7 @@ class PolicyConfig:
         check(self.intrinsics_map in INTRINSICS_VARIANTS, "policy.intrinsics_map", self.intrinsics_map,
               f"must be one of {list(INTRINSICS_VARIANTS)}")
         check(self.horizon >= 1, "policy.horizon", self.horizon, "must be >= 1 (label spans composed)")
+        check(self.horizon_snap_px >= 0, "policy.horizon_snap_px", self.horizon_snap_px, "must be >= 0 (pixels)")
         check(self.seed >= -1, "policy.seed", self.seed, "must be >= 0, or -1 (= run.seed)")
         check(self.output in OUTPUT_NAMES, "policy.output", self.output, f"must be one of {list(OUTPUT_NAMES)}")
         check(self.output != "rigid" or self.head != "diffusion" or self.diffusion.prediction == "sample",

@@ -19,6 +19,7 @@ from typing import Any, Callable, Sequence
 import cv2
 import numpy as np
 import torch
+from scipy import ndimage
 
 from motionfield.geometry import crop_resize, crop_resize_K, intrinsics_map, project, unproject
 from motionfield.label.dataset import LabeledVideo
@@ -104,19 +105,39 @@ def intrinsics_channels(K: np.ndarray, hw: tuple[int, int], variant: str, f_ref:
 
 
 # ---------------------------------------------------------------------------------------------- horizon
-def compose_fields(fields: np.ndarray, valid: np.ndarray, K: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def nearest_labeled(valid: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """For every pixel of each label (J,H,W bool validity): the distance (J,H,W float32 px, inf where a label
+    has no pixel) to the nearest labeled pixel and that pixel's flat index (J,H,W int64)."""
+    J, H, W = valid.shape
+    dist = np.full((J, H, W), np.inf, np.float32)
+    flat = np.zeros((J, H, W), np.int64)
+    for j in range(J):
+        if valid[j].any():
+            d, (iv, iu) = ndimage.distance_transform_edt(~valid[j], return_indices=True)
+            dist[j], flat[j] = d, iv * W + iu
+    return dist, flat
+
+
+def compose_fields(fields: np.ndarray, valid: np.ndarray, K: np.ndarray, snap_px: float = 0.0,
+                   nearest: tuple[np.ndarray, np.ndarray] | None = None) -> tuple[np.ndarray, np.ndarray]:
     """The motion over a chain of consecutive labels: label 0 spans frame t -> t + s, label j frame
     t + j s -> t + (j + 1) s (``s`` = the labels' stride).
 
     Each labeled pixel p of label 0 is followed: P_0 = unproject(p, Z_0(p)), P_{j+1} = P_j + F_motion_j(q_j),
-    q_j = the nearest pixel of ``project(P_j)`` in label j (q_0 = p). A pixel whose track leaves the image or
-    lands off label j's validity is dropped (occluded, off the mask).
+    q_j = the nearest pixel of ``project(P_j)`` in label j (q_0 = p). Where that pixel has no label, q_j is the
+    nearest labeled pixel of label j within ``snap_px`` pixels (0 = the pixel itself only): a sparse label
+    (the direct method's, on ~40% of the mask) would otherwise lose a chained track at every hop that lands
+    between two of its tracks. A pixel whose track leaves the image or lands farther than ``snap_px`` from label
+    j's validity is dropped (occluded, off the mask).
 
     Args: fields (J,4,H,W) float32 [Z, dX, dY, dZ] m of the J labels, each in its own frame's camera frame (a
-    fixed camera: all the same frame); valid (J,H,W) bool; K (3,3).
+    fixed camera: all the same frame); valid (J,H,W) bool; K (3,3); nearest: :func:`nearest_labeled` of
+    ``valid`` (computed here when None and ``snap_px`` > 0).
     Returns field (4,H,W) float32 = [Z_0, P_J - P_0] on the kept pixels (0 elsewhere), valid (H,W) bool.
     """
     J, _, H, W = fields.shape
+    if snap_px > 0 and nearest is None:
+        nearest = nearest_labeled(valid)
     vs, us = np.nonzero(valid[0] & (fields[0, 0] > 0))
     P0 = unproject(np.stack([us, vs], axis=1).astype(np.float64), fields[0, 0, vs, us].astype(np.float64), K)
     P = P0 + fields[0, 1:, vs, us].astype(np.float64)
@@ -124,8 +145,15 @@ def compose_fields(fields: np.ndarray, valid: np.ndarray, K: np.ndarray) -> tupl
     for j in range(1, J):
         q = np.rint(project(P, K)).astype(np.int64) if P.shape[0] else np.zeros((0, 2), np.int64)
         ok = (q[:, 0] >= 0) & (q[:, 0] < W) & (q[:, 1] >= 0) & (q[:, 1] < H)
-        ok[ok] = valid[j, q[ok, 1], q[ok, 0]]
-        q, P, keep = q[ok], P[ok], keep[ok]
+        if snap_px > 0:
+            dist, flat = nearest
+            ok[ok] = dist[j, q[ok, 1], q[ok, 0]] <= snap_px
+            q, P, keep = q[ok], P[ok], keep[ok]
+            f = flat[j, q[:, 1], q[:, 0]]
+            q = np.stack([f % W, f // W], axis=1)
+        else:
+            ok[ok] = valid[j, q[ok, 1], q[ok, 0]]
+            q, P, keep = q[ok], P[ok], keep[ok]
         P = P + fields[j, 1:, q[:, 1], q[:, 0]].astype(np.float64)
     out = np.zeros((4, H, W), np.float32)
     ok_mask = np.zeros((H, W), bool)
@@ -136,7 +164,8 @@ def compose_fields(fields: np.ndarray, valid: np.ndarray, K: np.ndarray) -> tupl
     return out, ok_mask
 
 
-def horizon_labels(lv: LabeledVideo, stride: int, horizon: int) -> tuple[np.ndarray, np.ndarray]:
+def horizon_labels(lv: LabeledVideo, stride: int, horizon: int, snap_px: float = 0.0
+                   ) -> tuple[np.ndarray, np.ndarray]:
     """Labels of ``lv`` over ``horizon`` consecutive label spans (``horizon * stride`` frames ahead):
     (field T,4,H,W float32, valid T,H,W bool), one per labeled frame t, composed with :func:`compose_fields`
     from the labels of frames t, t + stride, ... that exist; the chain stops at the first missing one (the
@@ -146,6 +175,7 @@ def horizon_labels(lv: LabeledVideo, stride: int, horizon: int) -> tuple[np.ndar
         return lv.field, lv.valid
     index = {int(f): i for i, f in enumerate(lv.frame)}
     fields, valids = np.empty_like(lv.field), np.empty_like(lv.valid)
+    nearest = nearest_labeled(np.asarray(lv.valid, bool)) if snap_px > 0 else None
     for i, f in enumerate(lv.frame):
         chain = [i]
         for j in range(1, horizon):
@@ -153,7 +183,8 @@ def horizon_labels(lv: LabeledVideo, stride: int, horizon: int) -> tuple[np.ndar
             if nxt is None:
                 break
             chain.append(nxt)
-        fields[i], valids[i] = compose_fields(lv.field[chain], lv.valid[chain], lv.K)
+        near = (nearest[0][chain], nearest[1][chain]) if nearest is not None else None
+        fields[i], valids[i] = compose_fields(lv.field[chain], lv.valid[chain], lv.K, snap_px, near)
     return fields, valids
 
 
@@ -218,7 +249,7 @@ def build_frameset(videos: Sequence[LabeledVideo], cfg: PolicyConfig, stride: in
     vid, frm, names = [], [], []
     for vi, lv in enumerate(videos):                     # one video in memory at a time (a lazy sequence)
         names.append(lv.name)
-        h_field, h_valid = horizon_labels(lv, stride, cfg.horizon)
+        h_field, h_valid = horizon_labels(lv, stride, cfg.horizon, cfg.horizon_snap_px)
         for t in range(len(lv)):
             box = view_box(cfg, lv.mask_object[t], lv.mask_target[t])
             obs = crop_observation(lv.rgb[t], lv.depth[t], lv.mask_object[t], lv.mask_target[t], lv.K, box, hw)

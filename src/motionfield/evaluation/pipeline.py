@@ -13,7 +13,9 @@ Metrics file (JSON): ``success_rate`` with its 95% Wilson interval ``success_ci9
 compute per step: segmentation + policy + fit + target), ``loop_rate_hz`` (including simulation and rendering),
 ``hold_fraction``, the action diagnostics ``action_cosine`` / ``action_gain`` / ``action_rot_err_deg`` (the
 commanded object motion against the demonstrator's motion from the nearest pose of the demonstrated path:
-direction cosine of the object centre's displacement, median magnitude ratio, rotation error),
+direction cosine of the object centre's displacement, median magnitude ratio, rotation error; a step commands
+``evaluate.control.gain`` frames of the predicted motion against one frame of the demonstrator's, so a policy that
+predicts the human's motion reads a gain equal to the control gain),
 ``path_progress`` (fraction of the demonstrated path reached) and the per-episode records.
 """
 from __future__ import annotations

@@ -348,8 +348,10 @@ def render_markdown(ev: Evaluations, rc: ReportConfig, est: dict[str, Any] | Non
               "Control rate: 1 / controller compute per step (segmentation + policy + RANSAC/Kabsch + target); "
               "loop rate includes simulation and rendering. Action cos / gain: the commanded object motion against the "
               "ground-truth motion towards the demonstrated path (direction cosine of the displacement of the "
-              "object's visible centroid, median magnitude ratio; 1 / 1 = perfect): a diagnostic of the policy's "
-              "actions."]
+              "object's visible centroid, median magnitude ratio): a diagnostic of the policy's actions. A step "
+              "commands `evaluate.control.gain` frames of the predicted motion against one frame of the "
+              "demonstrator's, so a policy that predicts the human's motion reads cosine 1 and a gain equal to "
+              "the control gain (2 in the tiny and small presets, 1 in the paper preset)."]
     final = final_state_table(ev, ev.methods)
     if final:
         lines += ["", "## Where the episodes end (each task's own success figures)", ""] + final

@@ -337,3 +337,16 @@ def test_horizon_snap_is_a_config_option():
 
     with pytest.raises(ConfigError, match="horizon_snap_px"):
         replace(CFG, horizon_snap_px=-1.0)
+
+
+def test_horizon_labels_snap_like_compose_fields_on_each_chain():
+    from motionfield.policy.data import compose_fields, horizon_labels
+
+    lv = fake.make_video("snap", 3, frames=5, hole_frac=0.5)    # sparse labels: half the mask
+    field, valid = horizon_labels(lv, stride=1, horizon=3, snap_px=2.0)
+    for t in range(len(lv)):
+        chain = list(range(t, min(t + 3, len(lv))))
+        f, v = compose_fields(lv.field[chain], lv.valid[chain], lv.K, snap_px=2.0)
+        np.testing.assert_array_equal(valid[t], v)
+        np.testing.assert_array_equal(field[t], f)
+    assert valid[0].sum() >= horizon_labels(lv, stride=1, horizon=3)[1][0].sum()

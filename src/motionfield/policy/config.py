@@ -374,11 +374,11 @@ class PolicyConfig:
             Labels farther ahead keep a direction there and average out the per-step noise of the labels.
         horizon_snap_px: composing the horizon, a chained track that lands on a pixel without a label takes the
             motion of the nearest labeled pixel within this many pixels of the labels' resolution (0 = the
-            landing pixel only, the behaviour before session 23). The direct method labels only the ~40% of the
+            landing pixel only, the behaviour before session 23). The direct method labels only the ~36% of the
             mask where its tracks pass the checks, so with 0 most of its chained tracks die between two tracks
-            and its frames fall under ``train.min_valid_pixels``, the fast ones first (push's direct labels kept
-            112 of 236 frames of 4 videos with at least 30 labeled pixels, 226 with 2 px; the estimator's dense
-            labels 236 either way).
+            and its frames fall under ``train.min_valid_pixels``, the fast ones first (the small preset's 200 push
+            demos: the direct labels cover 5634 of 12,450 frames with 0, ~11,730 with 2 px; the estimator's dense
+            labels all of them either way).
         output: how the U-Net's output becomes the motion (``policy.model.OUTPUTS``): ``field`` = it predicts
             every pixel's motion (the paper); ``rigid`` = it predicts, at every object pixel, a vote for one SE(3)
             twist of the object about its centroid; the masked mean of the votes, evaluated at every pixel's

@@ -126,7 +126,7 @@ def compose_fields(fields: np.ndarray, valid: np.ndarray, K: np.ndarray, snap_px
     Each labeled pixel p of label 0 is followed: P_0 = unproject(p, Z_0(p)), P_{j+1} = P_j + F_motion_j(q_j),
     q_j = the nearest pixel of ``project(P_j)`` in label j (q_0 = p). Where that pixel has no label, q_j is the
     nearest labeled pixel of label j within ``snap_px`` pixels (0 = the pixel itself only): a sparse label
-    (the direct method's, on ~40% of the mask) would otherwise lose a chained track at every hop that lands
+    (the direct method's, on ~36% of the mask) would otherwise lose a chained track at every hop that lands
     between two of its tracks. A pixel whose track leaves the image or lands farther than ``snap_px`` from label
     j's validity is dropped (occluded, off the mask).
 

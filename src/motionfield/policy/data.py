@@ -146,14 +146,13 @@ def compose_fields(fields: np.ndarray, valid: np.ndarray, K: np.ndarray, snap_px
         q = np.rint(project(P, K)).astype(np.int64) if P.shape[0] else np.zeros((0, 2), np.int64)
         ok = (q[:, 0] >= 0) & (q[:, 0] < W) & (q[:, 1] >= 0) & (q[:, 1] < H)
         if snap_px > 0:
-            dist, flat = nearest
-            ok[ok] = dist[j, q[ok, 1], q[ok, 0]] <= snap_px
-            q, P, keep = q[ok], P[ok], keep[ok]
-            f = flat[j, q[:, 1], q[:, 0]]
-            q = np.stack([f % W, f // W], axis=1)
+            ok[ok] = nearest[0][j, q[ok, 1], q[ok, 0]] <= snap_px
         else:
             ok[ok] = valid[j, q[ok, 1], q[ok, 0]]
-            q, P, keep = q[ok], P[ok], keep[ok]
+        q, P, keep = q[ok], P[ok], keep[ok]
+        if snap_px > 0:                                  # read the motion at the nearest labeled pixel
+            f = nearest[1][j, q[:, 1], q[:, 0]]
+            q = np.stack([f % W, f // W], axis=1)
         P = P + fields[j, 1:, q[:, 1], q[:, 0]].astype(np.float64)
     out = np.zeros((4, H, W), np.float32)
     ok_mask = np.zeros((H, W), bool)

@@ -237,10 +237,15 @@ class RigidOutput(FieldOutput):
         """B: the rotation of ``twist`` (B,6) about the vertical, in vertical units."""
         return (twist[:, 3:] * enc.up.to(twist.dtype)).sum(1)
 
+    def _set_yaw(self, twist: torch.Tensor, yaw: torch.Tensor, enc: Encoded) -> torch.Tensor:
+        """``twist`` (B,6) with its rotation about the vertical replaced by ``yaw`` (B, in vertical units)."""
+        change = (yaw - self._yaw(twist, enc))[:, None] * enc.up.to(twist.dtype)
+        return torch.cat([twist[:, :3], twist[:, 3:] + change], dim=1)
+
     def _without_yaw(self, twist: torch.Tensor, enc: Encoded) -> tuple[torch.Tensor, torch.Tensor]:
         """``twist`` (B,6) with its rotation about the vertical removed, and that yaw (B, in vertical units)."""
         yaw = self._yaw(twist, enc)
-        return torch.cat([twist[:, :3], twist[:, 3:] - yaw[:, None] * enc.up.to(twist.dtype)], dim=1), yaw
+        return self._set_yaw(twist, torch.zeros_like(yaw), enc), yaw
 
     def twist(self, raw: dict[str, torch.Tensor], enc: Encoded, inference: bool = False) -> torch.Tensor:
         """B,6 predicted twist: the votes' masked mean (+ the pooled encoder's twist), kept upright. With a yaw
@@ -250,8 +255,7 @@ class RigidOutput(FieldOutput):
             twist = twist + raw["twist_pooled"].float()
         if self.yaw_bins is not None:
             mode = inference and self.cfg.rigid.yaw_classes.readout == "mode"
-            yaw = self.yaw_bins.readout(raw["yaw_logits"].float(), mode) - self._yaw(twist, enc)
-            twist = twist + torch.cat([torch.zeros_like(twist[:, :3]), yaw[:, None] * enc.up.to(twist.dtype)], dim=1)
+            twist = self._set_yaw(twist, self.yaw_bins.readout(raw["yaw_logits"].float(), mode), enc)
         return self.upright(twist, enc)
 
     def __call__(self, raw, enc, inference=False):

@@ -782,6 +782,7 @@ policy:
   intrinsics_map: full
   horizon: 5
   horizon_snap_px: 2.0
+  horizon_compose: chain
   output: rigid
   seed: -1
   rigid:

@@ -350,3 +350,61 @@ def test_horizon_labels_snap_like_compose_fields_on_each_chain():
         np.testing.assert_array_equal(valid[t], v)
         np.testing.assert_array_equal(field[t], f)
     assert valid[0].sum() >= horizon_labels(lv, stride=1, horizon=3)[1][0].sum()
+
+
+def test_rigid_composition_is_the_product_of_the_labels_rigid_motions():
+    from motionfield.geometry import transform_points
+    from motionfield.policy.data import horizon_labels
+
+    for sparse in (False, True):                             # dense labels, and sparse ones (half the mask)
+        lv = fake.make_video("rigid", 3, frames=6, hole_frac=0.0)
+        if sparse:
+            v, u = np.mgrid[0:lv.valid.shape[1], 0:lv.valid.shape[2]]
+            lv.valid &= ((u + v) % 2 == 0)[None]
+            lv.field *= lv.valid[:, None]
+        field, valid = horizon_labels(lv, stride=1, horizon=3, compose="rigid")
+        for t in range(len(lv)):
+            T = np.eye(4)
+            for j in range(t, min(t + 3, len(lv))):
+                T = lv.T_gt[j] @ T
+            own = lv.valid[t] & (lv.field[t, 0] > 0)
+            np.testing.assert_array_equal(valid[t], own)     # every labeled pixel of the first label, none dropped
+            vs, us = np.nonzero(own)
+            P0 = unproject(np.stack([us, vs], -1).astype(float), field[t, 0, vs, us].astype(float), lv.K)
+            np.testing.assert_allclose(field[t, 1:, vs, us], transform_points(T, P0) - P0, atol=1e-5)
+            assert not field[t][:, ~own].any()
+
+
+def test_rigid_composition_drops_a_frame_whose_horizon_has_an_unlabeled_label():
+    from motionfield.policy.data import compose_rigid, horizon_labels
+
+    lv = fake.make_video("rigid_gap", 3, frames=5, hole_frac=0.0)
+    fields, valid = lv.field[:3].copy(), lv.valid[:3].copy()
+    assert compose_rigid(fields, valid, lv.K)[1].any()
+    vs, us = np.nonzero(valid[1])
+    row = vs == vs[0]
+    assert row.sum() >= 3
+    for keep in (slice(0, 2), row):                          # two labeled pixels; one image row at one depth
+        valid[1] = False
+        valid[1, vs[keep], us[keep]] = True
+        fields[1, 0, vs[keep], us[keep]] = 0.5               # collinear points: the rotation is undetermined
+        f, v = compose_rigid(fields, valid, lv.K)
+        assert not v.any() and not f.any()
+    with pytest.raises(ValueError, match="horizon composition 'spline'"):
+        horizon_labels(lv, stride=1, horizon=3, compose="spline")
+
+
+def test_horizon_compose_is_a_config_option(videos, monkeypatch):
+    import motionfield.policy.data as data
+    from motionfield.config import ConfigError
+
+    with pytest.raises(ConfigError, match="horizon_compose"):
+        replace(CFG, horizon_compose="spline")
+    calls = []
+    compose_rigid = data.compose_rigid
+    monkeypatch.setattr(data, "compose_rigid", lambda *a: calls.append(1) or compose_rigid(*a))
+    chain = build_frameset(videos[:1], replace(CFG, horizon=3))
+    assert not calls
+    rigid = build_frameset(videos[:1], replace(CFG, horizon=3, horizon_compose="rigid"))
+    assert len(calls) == len(videos[0]) and len(rigid) == len(chain)
+    assert not np.array_equal(rigid.field, chain.field)

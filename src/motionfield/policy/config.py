@@ -30,6 +30,8 @@ TIMESTEP_SPACINGS: tuple[str, ...] = ("leading", "trailing", "linspace")
 LR_SCHEDULES: tuple[str, ...] = ("cosine", "constant")
 #: How the head's output becomes the motion field (``motionfield.policy.model.OUTPUTS``; a test keeps them equal).
 OUTPUT_NAMES: tuple[str, ...] = ("field", "rigid")
+#: How the horizon's labels are composed (``motionfield.policy.data.horizon_labels``).
+HORIZON_COMPOSE: tuple[str, ...] = ("chain", "rigid")
 
 
 def _prob(key: str, p: float) -> None:
@@ -379,6 +381,16 @@ class PolicyConfig:
             and its frames fall under ``train.min_valid_pixels``, the fast ones first (the small preset's 200 push
             demos: the direct labels cover 5634 of 12,450 frames with 0, ~11,730 with 2 px; the estimator's dense
             labels all of them either way).
+        horizon_compose: how the horizon's labels are composed (:data:`HORIZON_COMPOSE`): ``chain``
+            follows each labeled pixel through the labels, reading each label's motion at the pixel the chained
+            point lands on (a pixel whose chain leaves the labels is dropped); ``rigid`` composes the labels'
+            own rigid motions (each label's least-squares Kabsch fit at its depth; a frame with a label of fewer
+            than 3 labeled pixels in its horizon is dropped) and moves every labeled pixel of the first by the
+            product. A chained point that lands on the object away from its visible surface (turned out of view, or
+            drifted in depth) reads the motion of the surface at that pixel; on the tiny
+            preset's push and insert demos it is the chain, not the labels, that puts the estimator's yaw gain
+            below the direct method's (README, Horizon). On a thin object (the wrench's handle) a per-label fit is
+            ill-conditioned and the chain is the better composition.
         output: how the U-Net's output becomes the motion (``policy.model.OUTPUTS``): ``field`` = it predicts
             every pixel's motion (the paper); ``rigid`` = it predicts, at every object pixel, a vote for one SE(3)
             twist of the object about its centroid; the masked mean of the votes, evaluated at every pixel's
@@ -410,6 +422,7 @@ class PolicyConfig:
     intrinsics_map: str = "full"
     horizon: int = 5
     horizon_snap_px: float = 2.0
+    horizon_compose: str = "chain"
     output: str = "rigid"
     rigid: RigidConfig = field(default_factory=lambda: RigidConfig())
     seed: int = -1
@@ -435,6 +448,8 @@ class PolicyConfig:
               f"must be one of {list(INTRINSICS_VARIANTS)}")
         check(self.horizon >= 1, "policy.horizon", self.horizon, "must be >= 1 (label spans composed)")
         check(self.horizon_snap_px >= 0, "policy.horizon_snap_px", self.horizon_snap_px, "must be >= 0 (pixels)")
+        check(self.horizon_compose in HORIZON_COMPOSE, "policy.horizon_compose", self.horizon_compose,
+              f"must be one of {list(HORIZON_COMPOSE)}")
         check(self.seed >= -1, "policy.seed", self.seed, "must be >= 0, or -1 (= run.seed)")
         check(self.output in OUTPUT_NAMES, "policy.output", self.output, f"must be one of {list(OUTPUT_NAMES)}")
         check(self.output != "rigid" or self.head != "diffusion" or self.diffusion.prediction == "sample",

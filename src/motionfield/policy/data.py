@@ -21,9 +21,10 @@ import numpy as np
 import torch
 from scipy import ndimage
 
-from motionfield.geometry import crop_resize, crop_resize_K, intrinsics_map, project, unproject
+from motionfield.geometry import (GeometryError, crop_resize, crop_resize_K, intrinsics_map, kabsch, project,
+                                  unproject)
 from motionfield.label.dataset import LabeledVideo
-from motionfield.policy.config import AugmentConfig, NormConfig, PolicyConfig
+from motionfield.policy.config import HORIZON_COMPOSE, AugmentConfig, NormConfig, PolicyConfig
 
 _SPLIT_STREAM, _ORDER_STREAM, _AUG_STREAM = 3, 11, 13
 
@@ -128,7 +129,10 @@ def compose_fields(fields: np.ndarray, valid: np.ndarray, K: np.ndarray, snap_px
     nearest labeled pixel of label j within ``snap_px`` pixels (0 = the pixel itself only): a sparse label
     (the direct method's, on ~36% of the mask) would otherwise lose a chained track at every hop that lands
     between two of its tracks. A pixel whose track leaves the image or lands farther than ``snap_px`` from label
-    j's validity is dropped (occluded, off the mask).
+    j's validity is dropped (off the mask). A point that lands on the object away from its visible surface
+    (turned out of view, or drifted in depth) is not: it reads the motion of the surface at that pixel. With the
+    simulator's exact labels that costs 1-3% of the turn on the tiny preset's rotate, push, track and insert
+    demos (up to 4.6 deg on one 5-frame label); the estimator's labels lose more, see :func:`compose_rigid`.
 
     Args: fields (J,4,H,W) float32 [Z, dX, dY, dZ] m of the J labels, each in its own frame's camera frame (a
     fixed camera: all the same frame); valid (J,H,W) bool; K (3,3); nearest: :func:`nearest_labeled` of
@@ -163,18 +167,69 @@ def compose_fields(fields: np.ndarray, valid: np.ndarray, K: np.ndarray, snap_px
     return out, ok_mask
 
 
-def horizon_labels(lv: LabeledVideo, stride: int, horizon: int, snap_px: float = 0.0
+def label_rigid_motion(field: np.ndarray, valid: np.ndarray, K: np.ndarray) -> np.ndarray | None:
+    """A label's own rigid motion: the least-squares Kabsch fit (4,4) of its labeled points (field (4,H,W) at its
+    depth Z) to their moved points; None when fewer than 3 pixels are labeled or they are collinear."""
+    vs, us = np.nonzero(valid & (field[0] > 0))
+    if vs.size < 3:
+        return None
+    X = unproject(np.stack([us, vs], axis=1).astype(np.float64), field[0, vs, us].astype(np.float64), K)
+    try:
+        return kabsch(X, X + field[1:, vs, us].T.astype(np.float64))
+    except GeometryError:  # collinear / coincident points: the rotation is undetermined
+        return None
+
+
+def compose_rigid(fields: np.ndarray, valid: np.ndarray, K: np.ndarray,
+                  motions: Sequence[np.ndarray | None] | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """The motion over a chain of consecutive labels (as :func:`compose_fields`) as the product of each label's
+    own rigid motion (:func:`label_rigid_motion`, or ``motions``: those of the J labels, computed once per video
+    by :func:`horizon_labels`): T = T_{J-1} ... T_0, applied to every labeled pixel of label 0.
+
+    Returns field (4,H,W) float32 = [Z_0, T P_0 - P_0] on label 0's labeled pixels (0 elsewhere) and valid (H,W)
+    bool; nothing is valid when a label of the chain has no rigid motion (fewer than 3 labeled pixels, collinear).
+
+    Exact for a rigid object's exact labels, where :func:`compose_fields` gives a point that lands away from the
+    visible surface the surface's motion. On the tiny preset's demos (``policy.horizon_compose=rigid``, README
+    Horizon) it keeps the estimator's turn that the chain loses on push and insert (yaw gain against the
+    simulator's labels 0.68 -> 0.82 and 0.51 -> 0.76). A least-squares fit per label is ill-conditioned on a
+    thin object (the wrench's handle), where one bad label spoils the product: there the chain is the better
+    composition.
+    """
+    J, _, H, W = fields.shape
+    out = np.zeros((4, H, W), np.float32)
+    if motions is None:
+        motions = [label_rigid_motion(fields[j], valid[j], K) for j in range(J)]
+    if any(T is None for T in motions):
+        return out, np.zeros((H, W), bool)
+    T = np.eye(4)
+    for Tj in motions:
+        T = Tj @ T
+    vs, us = np.nonzero(valid[0] & (fields[0, 0] > 0))
+    P0 = unproject(np.stack([us, vs], axis=1).astype(np.float64), fields[0, 0, vs, us].astype(np.float64), K)
+    ok = np.zeros((H, W), bool)
+    ok[vs, us] = True
+    out[0, vs, us] = fields[0, 0, vs, us]
+    out[1:, vs, us] = (P0 @ T[:3, :3].T + T[:3, 3] - P0).T.astype(np.float32)
+    return out, ok
+
+
+def horizon_labels(lv: LabeledVideo, stride: int, horizon: int, snap_px: float = 0.0, compose: str = "chain"
                    ) -> tuple[np.ndarray, np.ndarray]:
     """Labels of ``lv`` over ``horizon`` consecutive label spans (``horizon * stride`` frames ahead):
     (field T,4,H,W float32, valid T,H,W bool), one per labeled frame t, composed with :func:`compose_fields`
     from the labels of frames t, t + stride, ... that exist; the chain stops at the first missing one (the
     video's end: the demonstrator's object is at rest after it), so every frame keeps a label.
+    ``compose`` ``rigid`` composes each chain with :func:`compose_rigid` instead (``snap_px`` unused).
     ``horizon`` 1 returns the labels themselves."""
+    if compose not in HORIZON_COMPOSE:
+        raise ValueError(f"horizon composition {compose!r}: must be one of {list(HORIZON_COMPOSE)}")
     if horizon == 1:
         return lv.field, lv.valid
     index = {int(f): i for i, f in enumerate(lv.frame)}
     fields, valids = np.empty_like(lv.field), np.empty_like(lv.valid)
-    nearest = nearest_labeled(np.asarray(lv.valid, bool)) if snap_px > 0 else None
+    nearest = nearest_labeled(np.asarray(lv.valid, bool)) if snap_px > 0 and compose == "chain" else None
+    motions = [label_rigid_motion(f, v, lv.K) for f, v in zip(lv.field, lv.valid)] if compose == "rigid" else None
     for i, f in enumerate(lv.frame):
         chain = [i]
         for j in range(1, horizon):
@@ -182,6 +237,9 @@ def horizon_labels(lv: LabeledVideo, stride: int, horizon: int, snap_px: float =
             if nxt is None:
                 break
             chain.append(nxt)
+        if compose == "rigid":
+            fields[i], valids[i] = compose_rigid(lv.field[chain], lv.valid[chain], lv.K, [motions[c] for c in chain])
+            continue
         near = (nearest[0][chain], nearest[1][chain]) if nearest is not None else None
         fields[i], valids[i] = compose_fields(lv.field[chain], lv.valid[chain], lv.K, snap_px, near)
     return fields, valids
@@ -248,7 +306,7 @@ def build_frameset(videos: Sequence[LabeledVideo], cfg: PolicyConfig, stride: in
     vid, frm, names = [], [], []
     for vi, lv in enumerate(videos):                     # one video in memory at a time (a lazy sequence)
         names.append(lv.name)
-        h_field, h_valid = horizon_labels(lv, stride, cfg.horizon, cfg.horizon_snap_px)
+        h_field, h_valid = horizon_labels(lv, stride, cfg.horizon, cfg.horizon_snap_px, cfg.horizon_compose)
         for t in range(len(lv)):
             box = view_box(cfg, lv.mask_object[t], lv.mask_target[t])
             obs = crop_observation(lv.rgb[t], lv.depth[t], lv.mask_object[t], lv.mask_target[t], lv.K, box, hw)

@@ -386,11 +386,11 @@ class PolicyConfig:
             point lands on (a pixel whose chain leaves the labels is dropped); ``rigid`` composes the labels'
             own rigid motions (each label's least-squares Kabsch fit at its depth; a frame with a label of fewer
             than 3 labeled pixels in its horizon is dropped) and moves every labeled pixel of the first by the
-            product. A chained point that lands on the object away from its visible surface (turned out of view, or
-            drifted in depth) reads the motion of the surface at that pixel; on the tiny
-            preset's push and insert demos it is the chain, not the labels, that puts the estimator's yaw gain
-            below the direct method's (README, Horizon). On a thin object (the wrench's handle) a per-label fit is
-            ill-conditioned and the chain is the better composition.
+            product. In the chain, a point that lands on the object away from its visible surface (turned out of
+            view, or drifted in depth) reads the motion of the surface at that pixel; on the tiny preset's push
+            and insert demos it is the chain, not the labels, that puts the estimator's yaw gain below the direct
+            method's (README, Horizon). On a thin object (the wrench's handle) a per-label fit is ill-conditioned
+            and the chain is the better composition.
         output: how the U-Net's output becomes the motion (``policy.model.OUTPUTS``): ``field`` = it predicts
             every pixel's motion (the paper); ``rigid`` = it predicts, at every object pixel, a vote for one SE(3)
             twist of the object about its centroid; the masked mean of the votes, evaluated at every pixel's

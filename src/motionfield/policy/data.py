@@ -142,8 +142,7 @@ def compose_fields(fields: np.ndarray, valid: np.ndarray, K: np.ndarray, snap_px
     J, _, H, W = fields.shape
     if snap_px > 0 and nearest is None:
         nearest = nearest_labeled(valid)
-    vs, us = np.nonzero(valid[0] & (fields[0, 0] > 0))
-    P0 = unproject(np.stack([us, vs], axis=1).astype(np.float64), fields[0, 0, vs, us].astype(np.float64), K)
+    vs, us, P0 = labeled_points(fields[0], valid[0], K)
     P = P0 + fields[0, 1:, vs, us].astype(np.float64)
     keep = np.arange(vs.size)
     for j in range(1, J):
@@ -167,13 +166,19 @@ def compose_fields(fields: np.ndarray, valid: np.ndarray, K: np.ndarray, snap_px
     return out, ok_mask
 
 
+def labeled_points(field: np.ndarray, valid: np.ndarray, K: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A label's labeled pixels with a depth (field (4,H,W), valid (H,W)): rows vs, columns us and their 3D points
+    (N,3 float64 m) at the label's depth Z."""
+    vs, us = np.nonzero(valid & (field[0] > 0))
+    return vs, us, unproject(np.stack([us, vs], axis=1).astype(np.float64), field[0, vs, us].astype(np.float64), K)
+
+
 def label_rigid_motion(field: np.ndarray, valid: np.ndarray, K: np.ndarray) -> np.ndarray | None:
     """A label's own rigid motion: the least-squares Kabsch fit (4,4) of its labeled points (field (4,H,W) at its
     depth Z) to their moved points; None when fewer than 3 pixels are labeled or they are collinear."""
-    vs, us = np.nonzero(valid & (field[0] > 0))
+    vs, us, X = labeled_points(field, valid, K)
     if vs.size < 3:
         return None
-    X = unproject(np.stack([us, vs], axis=1).astype(np.float64), field[0, vs, us].astype(np.float64), K)
     try:
         return kabsch(X, X + field[1:, vs, us].T.astype(np.float64))
     except GeometryError:  # collinear / coincident points: the rotation is undetermined
@@ -189,8 +194,8 @@ def compose_rigid(fields: np.ndarray, valid: np.ndarray, K: np.ndarray,
     Returns field (4,H,W) float32 = [Z_0, T P_0 - P_0] on label 0's labeled pixels (0 elsewhere) and valid (H,W)
     bool; nothing is valid when a label of the chain has no rigid motion (fewer than 3 labeled pixels, collinear).
 
-    Exact for a rigid object's exact labels, where :func:`compose_fields` gives a point that lands away from the
-    visible surface the surface's motion. On the tiny preset's demos (``policy.horizon_compose=rigid``, README
+    Exact for a rigid object's exact labels; :func:`compose_fields` moves a chained point that lands away from the
+    visible surface by that surface's motion. On the tiny preset's demos (``policy.horizon_compose=rigid``, README
     Horizon) it keeps the estimator's turn that the chain loses on push and insert (yaw gain against the
     simulator's labels 0.68 -> 0.82 and 0.51 -> 0.76). A least-squares fit per label is ill-conditioned on a
     thin object (the wrench's handle), where one bad label spoils the product: there the chain is the better
@@ -205,8 +210,7 @@ def compose_rigid(fields: np.ndarray, valid: np.ndarray, K: np.ndarray,
     T = np.eye(4)
     for Tj in motions:
         T = Tj @ T
-    vs, us = np.nonzero(valid[0] & (fields[0, 0] > 0))
-    P0 = unproject(np.stack([us, vs], axis=1).astype(np.float64), fields[0, 0, vs, us].astype(np.float64), K)
+    vs, us, P0 = labeled_points(fields[0], valid[0], K)
     ok = np.zeros((H, W), bool)
     ok[vs, us] = True
     out[0, vs, us] = fields[0, 0, vs, us]

@@ -1,5 +1,5 @@
 # @package _global_
-# Preset "tiny": the default; the whole DAG in ~20 minutes on a 2-core CPU.
+# Preset "tiny": the default; the whole DAG in 25-45 minutes on a 2-core CPU (README, Quick start).
 run:
   preset: tiny
 simgen:                   # = conf/simgen/default.yaml (~40 s on one core, ~140 MB)

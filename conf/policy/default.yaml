@@ -26,7 +26,8 @@ horizon: 5                      # predict the motion horizon x label.stride fram
 horizon_snap_px: 2.0            # a chained track landing between labeled pixels takes the nearest within this
                                 # (0 = exact pixels only: the sparse direct labels lost most of their fast frames)
 horizon_compose: chain          # chain (follow each pixel through the labels) | rigid (the product of the
-                                # labels' own Kabsch fits: keeps the estimator's turn, README Horizon)
+                                # labels' own Kabsch fits: keeps the estimator's turn, README Horizon) | lever
+                                # (the chain, each hop corrected by the label's rotation of the point's lever arm)
 output: rigid                   # field (every pixel's motion, the paper) | rigid (pooled SE(3) twist votes
                                 # evaluated at the predicted points; our addition, see policy/config.py)
 seed: -1                        # training seed (init, batches, augmentation, val split); -1 = run.seed

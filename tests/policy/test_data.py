@@ -375,6 +375,58 @@ def test_rigid_composition_is_the_product_of_the_labels_rigid_motions():
             assert not field[t][:, ~own].any()
 
 
+def test_lever_composition_is_exact_on_a_rigid_objects_exact_labels():
+    from motionfield.geometry import transform_points
+    from motionfield.policy.data import horizon_labels
+
+    lv = fake.make_video("lever", 3, frames=6, hole_frac=0.0)
+    errs = {}
+    for compose in ("chain", "lever"):
+        field, valid = horizon_labels(lv, stride=1, horizon=3, compose=compose)
+        err = 0.0
+        for t in range(len(lv)):
+            T = np.eye(4)
+            for j in range(t, min(t + 3, len(lv))):
+                T = lv.T_gt[j] @ T
+            vs, us = np.nonzero(valid[t])
+            assert vs.size > 0.8 * lv.valid[t].sum()
+            P0 = unproject(np.stack([us, vs], -1).astype(float), field[t, 0, vs, us].astype(float), lv.K)
+            err = max(err, float(np.abs(field[t, 1:, vs, us] - (transform_points(T, P0) - P0)).max()))
+        errs[compose] = err
+    assert errs["lever"] < 1e-6 < 1e-5 < errs["chain"]    # the chain moves each point as its landing pixel's
+
+
+def test_lever_composition_moves_a_point_off_the_surface_by_its_own_motion():
+    """Label 0 moves a patch 5 cm away from the camera, so its points land 5 cm behind the surface label 1 sees at
+    their pixels; label 1 tilts the object about a horizontal axis. The chain moves each point as that surface
+    point; the lever composition as the point itself."""
+    from motionfield.geometry import transform_points
+    from motionfield.policy.data import compose_fields, label_rigid_motion
+    from scipy.spatial.transform import Rotation
+
+    K = np.array([[100.0, 0, 8.0], [0, 100.0, 8.0], [0, 0, 1]])
+    fields = np.zeros((2, 4, 16, 16), np.float32)
+    valid = np.zeros((2, 16, 16), bool)
+    vs, us = (g.ravel() for g in np.mgrid[6:11, 6:11])
+    valid[:, vs, us] = True
+    fields[:, 0, vs, us] = 0.5
+    fields[0, 3, vs, us] = 0.05
+    T1 = np.eye(4)
+    T1[:3, :3] = Rotation.from_rotvec([0.1, 0.0, 0.0]).as_matrix()
+    T1[:3, 3] = np.array([0.0, 0.0, 0.55]) - T1[:3, :3] @ [0.0, 0.0, 0.55]    # about a point 5 cm behind
+    X = unproject(np.stack([us, vs], -1).astype(float), 0.5, K)
+    fields[1, 1:, vs, us] = transform_points(T1, X) - X
+    P1 = X + [0.0, 0.0, 0.05]                                   # where label 0 takes the patch's points
+    assert (np.rint(project(P1, K)) == np.stack([us, vs], -1)).all()    # ... onto the same pixels
+    expect = transform_points(T1, P1) - X
+    motions = [label_rigid_motion(fields[j], valid[j], K) for j in range(2)]
+    lever, v_lever = compose_fields(fields, valid, K, motions=motions)
+    chain, v_chain = compose_fields(fields, valid, K)
+    assert v_lever[vs, us].all() and v_chain[vs, us].all()
+    np.testing.assert_allclose(lever[1:, vs, us].T, expect, atol=1e-6)
+    assert np.abs(chain[1:, vs, us].T - expect).max() > 4e-3          # 5 cm lever arm x 0.1 rad
+
+
 def test_rigid_composition_drops_a_frame_whose_horizon_has_an_unlabeled_label():
     from motionfield.policy.data import compose_rigid, horizon_labels
 
@@ -408,3 +460,6 @@ def test_horizon_compose_is_a_config_option(videos, monkeypatch):
     rigid = build_frameset(videos[:1], replace(CFG, horizon=3, horizon_compose="rigid"))
     assert len(calls) == len(videos[0]) and len(rigid) == len(chain)
     assert not np.array_equal(rigid.field, chain.field)
+    lever = build_frameset(videos[:1], replace(CFG, horizon=3, horizon_compose="lever"))
+    assert len(calls) == len(videos[0]) and len(lever) == len(chain)
+    assert not np.array_equal(lever.field, chain.field)

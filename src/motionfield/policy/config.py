@@ -31,7 +31,7 @@ LR_SCHEDULES: tuple[str, ...] = ("cosine", "constant")
 #: How the head's output becomes the motion field (``motionfield.policy.model.OUTPUTS``; a test keeps them equal).
 OUTPUT_NAMES: tuple[str, ...] = ("field", "rigid")
 #: How the horizon's labels are composed (``motionfield.policy.data.horizon_labels``).
-HORIZON_COMPOSE: tuple[str, ...] = ("chain", "rigid")
+HORIZON_COMPOSE: tuple[str, ...] = ("chain", "rigid", "lever")
 
 
 def _prob(key: str, p: float) -> None:
@@ -390,7 +390,10 @@ class PolicyConfig:
             view, or drifted in depth) reads the motion of the surface at that pixel; on the tiny preset's push
             and insert demos it is the chain, not the labels, that puts the estimator's yaw gain below the direct
             method's (README, Horizon). On a thin object (the wrench's handle) a per-label fit is ill-conditioned
-            and the chain is the better composition.
+            and the chain is the better composition. ``lever`` is the chain that moves a point landing away from
+            the surface by its lever arm from that surface under the label's rigid rotation (its own motion when
+            the object is rigid; ``policy.data.compose_fields``): most of the turn the chain loses, kept on the
+            wrench too.
         output: how the U-Net's output becomes the motion (``policy.model.OUTPUTS``): ``field`` = it predicts
             every pixel's motion (the paper); ``rigid`` = it predicts, at every object pixel, a vote for one SE(3)
             twist of the object about its centroid; the masked mean of the votes, evaluated at every pixel's

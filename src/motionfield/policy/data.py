@@ -120,7 +120,8 @@ def nearest_labeled(valid: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 
 def compose_fields(fields: np.ndarray, valid: np.ndarray, K: np.ndarray, snap_px: float = 0.0,
-                   nearest: tuple[np.ndarray, np.ndarray] | None = None) -> tuple[np.ndarray, np.ndarray]:
+                   nearest: tuple[np.ndarray, np.ndarray] | None = None,
+                   motions: Sequence[np.ndarray | None] | None = None) -> tuple[np.ndarray, np.ndarray]:
     """The motion over a chain of consecutive labels: label 0 spans frame t -> t + s, label j frame
     t + j s -> t + (j + 1) s (``s`` = the labels' stride).
 
@@ -133,6 +134,13 @@ def compose_fields(fields: np.ndarray, valid: np.ndarray, K: np.ndarray, snap_px
     (turned out of view, or drifted in depth) is not: it reads the motion of the surface at that pixel. With the
     simulator's exact labels that costs 1-3% of the turn on the tiny preset's rotate, push, track and insert
     demos (up to 4.6 deg on one 5-frame label); the estimator's labels lose more, see :func:`compose_rigid`.
+
+    ``motions`` (the lever composition, ``policy.horizon_compose=lever``): the J labels' rigid motions
+    (:func:`label_rigid_motion`; None for a label without one: no correction there). A chained point P that lands
+    at pixel q, where label j sees the surface point X_q, then moves by F_motion_j(q) + (R_j - I)(P - X_q): the
+    motion of X_q plus label j's rotation of the lever arm X_q -> P, which is P's own motion when the object moves
+    rigidly. Exact for a rigid object's exact labels wherever the chain stays on the labels (also for the rounding
+    to pixel q), where the plain chain moves P as X_q.
 
     Args: fields (J,4,H,W) float32 [Z, dX, dY, dZ] m of the J labels, each in its own frame's camera frame (a
     fixed camera: all the same frame); valid (J,H,W) bool; K (3,3); nearest: :func:`nearest_labeled` of
@@ -156,7 +164,11 @@ def compose_fields(fields: np.ndarray, valid: np.ndarray, K: np.ndarray, snap_px
         if snap_px > 0:                                  # read the motion at the nearest labeled pixel
             f = nearest[1][j, q[:, 1], q[:, 0]]
             q = np.stack([f % W, f // W], axis=1)
-        P = P + fields[j, 1:, q[:, 1], q[:, 0]].astype(np.float64)
+        move = fields[j, 1:, q[:, 1], q[:, 0]].astype(np.float64)
+        if motions is not None and motions[j] is not None:   # the lever arm from the surface seen at q to P
+            X = unproject(q.astype(np.float64), fields[j, 0, q[:, 1], q[:, 0]].astype(np.float64), K)
+            move += (P - X) @ (motions[j][:3, :3] - np.eye(3)).T
+        P = P + move
     out = np.zeros((4, H, W), np.float32)
     ok_mask = np.zeros((H, W), bool)
     kv, ku = vs[keep], us[keep]
@@ -224,7 +236,8 @@ def horizon_labels(lv: LabeledVideo, stride: int, horizon: int, snap_px: float =
     (field T,4,H,W float32, valid T,H,W bool), one per labeled frame t, composed with :func:`compose_fields`
     from the labels of frames t, t + stride, ... that exist; the chain stops at the first missing one (the
     video's end: the demonstrator's object is at rest after it), so every frame keeps a label.
-    ``compose`` ``rigid`` composes each chain with :func:`compose_rigid` instead (``snap_px`` unused).
+    ``compose`` ``rigid`` composes each chain with :func:`compose_rigid` instead (``snap_px`` unused); ``lever``
+    is the chain with each hop's lever-arm correction (:func:`compose_fields` with the labels' rigid motions).
     ``horizon`` 1 returns the labels themselves."""
     if compose not in HORIZON_COMPOSE:
         raise ValueError(f"horizon composition {compose!r}: must be one of {list(HORIZON_COMPOSE)}")
@@ -232,8 +245,9 @@ def horizon_labels(lv: LabeledVideo, stride: int, horizon: int, snap_px: float =
         return lv.field, lv.valid
     index = {int(f): i for i, f in enumerate(lv.frame)}
     fields, valids = np.empty_like(lv.field), np.empty_like(lv.valid)
-    nearest = nearest_labeled(np.asarray(lv.valid, bool)) if snap_px > 0 and compose == "chain" else None
-    motions = [label_rigid_motion(f, v, lv.K) for f, v in zip(lv.field, lv.valid)] if compose == "rigid" else None
+    nearest = nearest_labeled(np.asarray(lv.valid, bool)) if snap_px > 0 and compose != "rigid" else None
+    motions = ([label_rigid_motion(f, v, lv.K) for f, v in zip(lv.field, lv.valid)] if compose in ("rigid", "lever")
+               else None)
     for i, f in enumerate(lv.frame):
         chain = [i]
         for j in range(1, horizon):
@@ -245,7 +259,8 @@ def horizon_labels(lv: LabeledVideo, stride: int, horizon: int, snap_px: float =
             fields[i], valids[i] = compose_rigid(lv.field[chain], lv.valid[chain], lv.K, [motions[c] for c in chain])
             continue
         near = (nearest[0][chain], nearest[1][chain]) if nearest is not None else None
-        fields[i], valids[i] = compose_fields(lv.field[chain], lv.valid[chain], lv.K, snap_px, near)
+        fields[i], valids[i] = compose_fields(lv.field[chain], lv.valid[chain], lv.K, snap_px, near,
+                                              [motions[c] for c in chain] if motions is not None else None)
     return fields, valids
 
 

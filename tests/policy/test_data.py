@@ -121,22 +121,31 @@ def test_train_batches_are_reproducible(videos):
     assert (x1.loss_mask <= x1.mask_object).all()
 
 
-def test_horizon_labels_compose_the_rigid_motions_of_consecutive_frames():
+def _true_horizon_motion(lv, t: int, horizon: int, field: np.ndarray, valid: np.ndarray):
+    """The fake video's exact motion from frame t over ``horizon`` labels (the product of its true motions; the
+    chain stops at the video's end) of the pixels ``valid`` (H,W) at the depth of ``field`` (4,H,W): vs, us and
+    the motion (N,3)."""
     from motionfield.geometry import transform_points
+
+    T = np.eye(4)
+    for j in range(t, min(t + horizon, len(lv))):
+        T = lv.T_gt[j] @ T
+    vs, us = np.nonzero(valid)
+    P0 = unproject(np.stack([us, vs], -1).astype(float), field[0, vs, us].astype(float), lv.K)
+    return vs, us, transform_points(T, P0) - P0
+
+
+def test_horizon_labels_compose_the_rigid_motions_of_consecutive_frames():
     from motionfield.policy.data import horizon_labels
 
     lv = fake.make_video("chain", 3, frames=6, hole_frac=0.0)
     field, valid = horizon_labels(lv, stride=1, horizon=3)
     assert field.shape == lv.field.shape and valid.shape == lv.valid.shape
     for t in range(len(lv)):
-        T = np.eye(4)
-        for j in range(t, min(t + 3, len(lv))):  # the chain stops at the video's end
-            T = lv.T_gt[j] @ T
         m = valid[t]
         assert m.sum() > 0.8 * lv.valid[t].sum()  # only tracks that leave the square's next mask are dropped
-        vs, us = np.nonzero(m)
-        P0 = unproject(np.stack([us, vs], -1).astype(float), field[t, 0, vs, us].astype(float), lv.K)
-        np.testing.assert_allclose(field[t, 1:, vs, us], transform_points(T, P0) - P0, atol=1.5e-3)
+        vs, us, motion = _true_horizon_motion(lv, t, 3, field[t], m)
+        np.testing.assert_allclose(field[t, 1:, vs, us], motion, atol=1.5e-3)
         np.testing.assert_array_equal(field[t, 0][m], lv.field[t, 0][m])
         assert not field[t][:, ~m].any()
     f1, v1 = horizon_labels(lv, stride=1, horizon=1)
@@ -353,7 +362,6 @@ def test_horizon_labels_snap_like_compose_fields_on_each_chain():
 
 
 def test_rigid_composition_is_the_product_of_the_labels_rigid_motions():
-    from motionfield.geometry import transform_points
     from motionfield.policy.data import horizon_labels
 
     for sparse in (False, True):                             # dense labels, and sparse ones (half the mask)
@@ -364,19 +372,14 @@ def test_rigid_composition_is_the_product_of_the_labels_rigid_motions():
             lv.field *= lv.valid[:, None]
         field, valid = horizon_labels(lv, stride=1, horizon=3, compose="rigid")
         for t in range(len(lv)):
-            T = np.eye(4)
-            for j in range(t, min(t + 3, len(lv))):
-                T = lv.T_gt[j] @ T
             own = lv.valid[t] & (lv.field[t, 0] > 0)
             np.testing.assert_array_equal(valid[t], own)     # every labeled pixel of the first label, none dropped
-            vs, us = np.nonzero(own)
-            P0 = unproject(np.stack([us, vs], -1).astype(float), field[t, 0, vs, us].astype(float), lv.K)
-            np.testing.assert_allclose(field[t, 1:, vs, us], transform_points(T, P0) - P0, atol=1e-5)
+            vs, us, motion = _true_horizon_motion(lv, t, 3, field[t], own)
+            np.testing.assert_allclose(field[t, 1:, vs, us], motion, atol=1e-5)
             assert not field[t][:, ~own].any()
 
 
 def test_lever_composition_is_exact_on_a_rigid_objects_exact_labels():
-    from motionfield.geometry import transform_points
     from motionfield.policy.data import horizon_labels
 
     lv = fake.make_video("lever", 3, frames=6, hole_frac=0.0)
@@ -385,15 +388,11 @@ def test_lever_composition_is_exact_on_a_rigid_objects_exact_labels():
         field, valid = horizon_labels(lv, stride=1, horizon=3, compose=compose)
         err = 0.0
         for t in range(len(lv)):
-            T = np.eye(4)
-            for j in range(t, min(t + 3, len(lv))):
-                T = lv.T_gt[j] @ T
-            vs, us = np.nonzero(valid[t])
-            assert vs.size > 0.8 * lv.valid[t].sum()
-            P0 = unproject(np.stack([us, vs], -1).astype(float), field[t, 0, vs, us].astype(float), lv.K)
-            err = max(err, float(np.abs(field[t, 1:, vs, us] - (transform_points(T, P0) - P0)).max()))
+            assert valid[t].sum() > 0.8 * lv.valid[t].sum()
+            vs, us, motion = _true_horizon_motion(lv, t, 3, field[t], valid[t])
+            err = max(err, float(np.abs(field[t, 1:, vs, us] - motion).max()))
         errs[compose] = err
-    assert errs["lever"] < 1e-6 < 1e-5 < errs["chain"]    # the chain moves each point as its landing pixel's
+    assert errs["lever"] < 1e-6 and errs["chain"] > 1e-5   # the chain moves each point as its landing pixel's
 
 
 def test_lever_composition_moves_a_point_off_the_surface_by_its_own_motion():

@@ -169,23 +169,24 @@ def save_checkpoint(path: str | os.PathLike, obj: dict[str, Any]) -> Path:
 
 
 def load_checkpoint(path: str | os.PathLike, fmt: str, version: int, map_location: Any = "cpu",
-                    what: str = "checkpoint") -> dict[str, Any]:
+                    what: str = "checkpoint", error: type[CheckpointFileError] = CheckpointFileError
+                    ) -> dict[str, Any]:
     """A checkpoint dict written by :func:`save_checkpoint`, checked to carry ``format == fmt`` and
-    ``format_version == version``; raises FileNotFoundError / CheckpointFileError naming the file."""
+    ``format_version == version``; raises FileNotFoundError / ``error`` (a CheckpointFileError) naming the file."""
     path = Path(path)
+    article = "an" if what[:1] in "aeiou" else "a"
     if not path.is_file():
         raise FileNotFoundError(f"{path}: no such {what}")
     try:
         ckpt = torch.load(path, map_location=map_location, weights_only=True)
     except (RuntimeError, pickle.UnpicklingError, EOFError, zipfile.BadZipFile, ValueError, OSError) as err:
         first = str(err).splitlines()[0] if str(err) else ""
-        raise CheckpointFileError(f"{path}: not a readable {what} ({type(err).__name__}: {first})") from None
+        raise error(f"{path}: not a readable {what} ({type(err).__name__}: {first})") from None
     if not isinstance(ckpt, dict) or ckpt.get("format") != fmt:
         kind = ckpt.get("format") if isinstance(ckpt, dict) else type(ckpt).__name__
-        raise CheckpointFileError(f"{path}: not a {what} (format {kind!r}, expected {fmt!r})")
+        raise error(f"{path}: not {article} {what} (format {kind!r}, expected {fmt!r})")
     if ckpt.get("format_version") != version:
-        raise CheckpointFileError(f"{path}: {what} format_version {ckpt.get('format_version')!r}, "
-                                  f"this code reads {version}")
+        raise error(f"{path}: {what} format_version {ckpt.get('format_version')!r}, this code reads {version}")
     return ckpt
 
 

@@ -79,7 +79,7 @@ def test_load_round_trip_and_bad_checkpoints(tmp_path):
         torch.testing.assert_close(loaded.state_dict()[k], v)
 
     (tmp_path / "junk.pt").write_bytes(b"not a checkpoint at all")
-    with pytest.raises(CheckpointError, match="junk.pt: not a readable checkpoint"):
+    with pytest.raises(CheckpointError, match="junk.pt: not a readable estimator checkpoint"):
         MotionFieldEstimator.load(tmp_path / "junk.pt")
     (tmp_path / "trunc.pt").write_bytes(p.read_bytes()[:1000])
     with pytest.raises(CheckpointError, match="trunc.pt"):

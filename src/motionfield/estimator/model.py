@@ -12,10 +12,7 @@ dz / (Z_ref motion_unit), then the intrinsics map (``estimator.intrinsics_map`` 
 from __future__ import annotations
 
 import os
-import pickle
-import zipfile
 from dataclasses import dataclass
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -30,6 +27,7 @@ from motionfield.estimator.config import EstimatorConfig, NormConfig
 from motionfield.estimator.motion_base import LEARNED_BASES, MOTION_BASES
 from motionfield.estimator.unet import UNet
 from motionfield.geometry import DEPTH_LOOKUPS, INTRINSICS_MAP_CHANNELS, edge_aware_bilinear, intrinsics_map
+from motionfield.train_utils import CheckpointFileError, load_checkpoint
 
 CHECKPOINT_FORMAT = "motionfield.estimator"
 CHECKPOINT_VERSION = 1
@@ -53,7 +51,7 @@ def _flow_pixels(duv: torch.Tensor, K: torch.Tensor, n: NormConfig) -> torch.Ten
 FLOW_SCALINGS = {"focal": _flow_focal, "pixels": _flow_pixels}
 
 
-class CheckpointError(ValueError):
+class CheckpointError(CheckpointFileError):
     """A checkpoint file is unreadable, not an estimator checkpoint, or incompatible with this code."""
 
 
@@ -313,21 +311,8 @@ class MotionFieldEstimator(nn.Module):
 
 def read_checkpoint(path: str | os.PathLike, map_location: Any = "cpu") -> dict[str, Any]:
     """A checkpoint dict, checked to be an estimator checkpoint of this format version."""
-    path = Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(f"{path}: no such estimator checkpoint")
-    try:
-        ckpt = torch.load(path, map_location=map_location, weights_only=True)
-    except (RuntimeError, pickle.UnpicklingError, EOFError, zipfile.BadZipFile, ValueError, OSError) as err:
-        raise CheckpointError(f"{path}: not a readable checkpoint ({type(err).__name__}: "
-                              f"{str(err).splitlines()[0] if str(err) else ''})") from None
-    if not isinstance(ckpt, dict) or ckpt.get("format") != CHECKPOINT_FORMAT:
-        kind = ckpt.get("format") if isinstance(ckpt, dict) else type(ckpt).__name__
-        raise CheckpointError(f"{path}: not an estimator checkpoint (format {kind!r})")
-    if ckpt.get("format_version") != CHECKPOINT_VERSION:
-        raise CheckpointError(f"{path}: estimator checkpoint format_version {ckpt.get('format_version')!r}, "
-                              f"this code reads {CHECKPOINT_VERSION}")
-    return ckpt
+    return load_checkpoint(path, CHECKPOINT_FORMAT, CHECKPOINT_VERSION, map_location, what="estimator checkpoint",
+                           error=CheckpointError)
 
 
 def estimator_config_from_dict(d: dict, path: str | os.PathLike = "<dict>") -> EstimatorConfig:

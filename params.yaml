@@ -761,7 +761,7 @@ eval_estimator:
 policy:
   task: rotate
   labeler: estimator
-  head: diffusion
+  head: gaussian
   variant: full
   variants:
     no_masked_noise:

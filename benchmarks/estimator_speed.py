@@ -1,5 +1,5 @@
 """Estimator speed on CPU: on-the-fly augmentation per sample (64x64 tiny, 256x256 paper), one training step of
-the tiny model (batch 16, 64x64) and predict() latency. DESIGN sec. 11 reference (idle 2-core machine): a tiny
+the tiny model (batch 16, 64x64) and predict() latency. A prototype's reference (idle 2-core machine): a tiny
 train step ~190 ms; conv-based augmentation ~60 ms per batch of 16 was the bottleneck. Runs in ~30-60 s.
 
     .venv/bin/python benchmarks/estimator_speed.py [--threads N]

@@ -1,9 +1,9 @@
-"""How real the simulated depth sensor is: the figures DESIGN.md sec. 11 gives for a real RealSense recording of a
+"""How real the simulated depth sensor is: the figures of a public real RealSense recording of a
 static small block at ~0.53 m (640x480), measured the same way on the simulator; optionally the README picture.
 
     python benchmarks/sim_sensor.py [--frames 20] [--png docs/img/sim_depth.png] [--gallery docs/img/sim_tasks.png]
 
-Real D435 (DESIGN sec. 11): interior |error| median 1 mm, p90 2 mm, p99 4 mm; frame-to-frame dz std ~2 mm; ~10%
+Real D435: interior |error| median 1 mm, p90 2 mm, p99 4 mm; frame-to-frame dz std ~2 mm; ~10%
 of the object's pixels read 0 (15% in a 3-pixel edge band); edge pixels: p99 deviation ~10 cm, ~1.5% > 1 cm off.
 """
 from __future__ import annotations

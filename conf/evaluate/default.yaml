@@ -19,7 +19,7 @@ first_episode: 0            # i = first_episode ..; the same episodes for every 
 max_steps_factor: 1.5       # step limit = factor x the frames of the episode's demonstration
 min_steps: 10
 segmenter: sim              # masks of the task-relevant objects (label.object / label.target) from the simulator
-sim_overrides: []           # e.g. [distractors=3] or [appearance_seed=7]: the generalisation conditions
+sim_overrides: []           # e.g. ["distractors=3"] or ["appearance_seed=7"] (quoted): the generalisation conditions
 policy_seed: 0
 torch_threads: 1            # 0 = run.num_threads; batch-1 inference is fastest on one thread on a small CPU
 control:

@@ -24,4 +24,5 @@ evaluate:                 # the paper's heads: ours / direct with diffusion (tin
     ours: {label: "Ours (estimator labels + diffusion)", head: diffusion}
     direct: {label: "General Flow (direct labels + diffusion)", head: diffusion}
 policy:
+  head: diffusion         # the paper's head for a standalone train_policy (the DAG's matrix sets it)
   output: field           # the paper's whole-field head (the rigid output hurts the diffusion head at this budget)

@@ -92,6 +92,7 @@ evaluate:                 # paper Figure 6 right / Table 2 report rates over ten
   video:
     episodes: 3
 policy:                   # appendix A: 48 base channels, 4 down / 4 up, AdamW lr 1e-4, wd 0.01, batch 48, 1000 epochs
+  head: diffusion         # the paper's head for a standalone train_policy (the DAG's matrix sets it)
   height: 192             # the segmented full frame (640x480 / 2.5), as the paper
   width: 256
   view: full

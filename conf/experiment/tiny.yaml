@@ -8,7 +8,7 @@ simgen:                   # = conf/simgen/default.yaml (~40 s on one core, ~140 
   num_train: 4096
   num_val: 512
   num_test: 512
-estimator:                # = conf/estimator/default.yaml (DESIGN sec. 11: ~2M parameters, a few minutes on CPU)
+estimator:                # = conf/estimator/default.yaml (~2M parameters, a few minutes on CPU)
   model:
     base_channels: 16
   optim:

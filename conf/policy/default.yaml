@@ -2,7 +2,7 @@
 # Defaults = the tiny preset. One training = (task, labeler, head, variant); DVC's matrix sets the first four.
 task: rotate
 labeler: estimator              # estimator (ours) | direct | oracle
-head: diffusion                 # gaussian | diffusion
+head: gaussian                  # gaussian (tiny / small: trains in CPU steps) | diffusion (paper, ablations)
 variant: full                   # full | a key of `variants`
 variants:                       # the paper's ablations (sec. 5.2): dotted overrides of this group
   no_masked_noise:

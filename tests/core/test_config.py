@@ -21,7 +21,8 @@ def test_ablations_preset_is_tiny_plus_every_ablation():
     # the paper's heads at the tiny scale: ours / direct with diffusion and the whole-field output
     from dataclasses import replace
 
-    assert abl.policy == replace(tiny.policy, output="field")
+    assert abl.policy == replace(tiny.policy, output="field", head="diffusion")
+    assert tiny.policy.head == "gaussian"            # a standalone train_policy trains what `evaluate` loads
     assert tiny.evaluate.methods["ours"].head == "gaussian" and abl.evaluate.methods["ours"].head == "diffusion"
     assert abl.evaluate.methods["direct"].head == "diffusion"
 

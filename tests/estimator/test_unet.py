@@ -39,6 +39,6 @@ def test_input_must_be_padded_and_tiny_size():
     net = UNet(10, {"depth": 1, "motion": 3}, cfg)
     with pytest.raises(ValueError, match="multiple of 16"):
         net(torch.randn(1, 10, 30, 32))
-    assert 1.8e6 < num_parameters(net) < 2.3e6        # DESIGN sec. 11: ~2M at 16 base channels
+    assert 1.8e6 < num_parameters(net) < 2.3e6        # the tiny preset's ~2M at 16 base channels
     assert [m.conv1.out_channels for m in net.down] == [16, 32, 64, 128, 256]
     assert net.down[0].norm1.num_groups == 2            # 8 channels per group

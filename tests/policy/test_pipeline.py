@@ -192,8 +192,8 @@ def test_resume_after_a_kill_continues_exactly(tmp_path):
 
 def test_variant_writes_its_own_folder_with_its_config(tmp_path):
     fake.write_dataset(tmp_path, TASK, LABELER, videos=2, frames=4)
-    run_stage("train_policy", run, _overrides(**{"policy.variant": "no_masked_noise", "policy.optim.steps": 3,
-                                                 "policy.train.figures": 0}), root=tmp_path)
+    run_stage("train_policy", run, _overrides(**{"policy.head": "diffusion", "policy.variant": "no_masked_noise",
+                                                 "policy.optim.steps": 3, "policy.train.figures": 0}), root=tmp_path)
     p = Policy.load(tmp_path / "models" / "policy" / TASK / LABELER / "diffusion-no_masked_noise")
     assert p.cfg.diffusion.masked_noise is False and p.meta["variant"] == "no_masked_noise"
 

@@ -42,7 +42,7 @@ def test_noise_std_grows_with_distance_squared():
 
 
 def test_noise_is_of_the_order_of_a_real_d435():
-    """DESIGN sec. 11: at ~0.53 m, median |error| ~1 mm, p90 ~2 mm (default config, full sensor)."""
+    """A real D435 recording: at ~0.53 m, median |error| ~1 mm, p90 ~2 mm (default config, full sensor)."""
     d = np.full((120, 160), 0.53, np.float32)
     sensor = DepthSensor(SensorConfig(stereo_shadows=False), K, d.shape)
     out = sensor(d, np.random.default_rng(0))

@@ -10,7 +10,7 @@ its reported end (``AugState.follow_track_ends``, ``track_end_depth``). All rand
 passed in.
 
 Pixel-unit quantities in the config are *native* pixels (the full-resolution camera); ``AugState.px_scale``
-(model pixels per native pixel, ``fx_model / native_focal_px``) converts them (DESIGN sec. 11).
+(model pixels per native pixel, ``fx_model / native_focal_px``) converts them (1 model px at 64x64 is ~6 mm at 0.5 m).
 Smooth random fields use an FFT Gaussian filter (cheap at any resolution).
 """
 from __future__ import annotations

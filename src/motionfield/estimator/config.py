@@ -1,7 +1,8 @@
 """Typed config of the Phase I 3D motion field estimator (group ``estimator``).
 
 Units: lengths in metres, pixel quantities of the noise model in *native* pixels (pixels of the full-resolution
-camera the crop was taken from; converted per sample with ``fx_model / augment.native_focal_px``, DESIGN sec. 11).
+camera the crop was taken from; converted per sample with ``fx_model / augment.native_focal_px``: 1 px at 64x64
+is ~6 mm at 0.5 m).
 The defaults are the tiny preset; ``conf/estimator/default.yaml`` mirrors them field by field.
 """
 from __future__ import annotations

@@ -1,6 +1,6 @@
 """Residual bases of the motion head (``estimator.norm.motion_base``): a classical estimate computed from the
 input tracks, which the network then corrects (the motion analogue of the depth head's residual on the input
-depth, DESIGN sec. 11).
+depth).
 
 All bases work on the scaled inputs of ``MotionFieldEstimator.encode`` and return ``B,3,H,W`` in motion units
 (metres / (Z_ref * motion_unit)):

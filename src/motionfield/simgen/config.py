@@ -109,7 +109,7 @@ class ObjectsConfig:
 
 @dataclass
 class MotionConfig:
-    """Random rigid motion of the object (DESIGN.md section 4: the authors' distribution).
+    """Random rigid motion of the object (the distribution of the authors' code).
 
     One screw motion (twist) is drawn per object; sample ``i`` of ``steps`` (i = 1..steps) applies the fraction
     ``i / steps`` of it, so one render of frame 0 gives ``steps`` samples from tremor-sized to the full motion.

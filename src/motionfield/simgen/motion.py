@@ -1,6 +1,6 @@
 """Random rigid motions of an object: one screw motion per object, split into ``steps`` samples.
 
-The distribution follows DESIGN.md section 4 (the authors' code): the screw axis passes within 3 cm of the
+The distribution follows the authors' code: the screw axis passes within 3 cm of the
 object's centre (20% of objects up to 1 m away), the farthest object point travels an arc of 1-5 mm or
 log-uniform up to 5 cm, plus an optional translation of up to 1-3 cm along the axis. Sample ``i`` of ``steps``
 applies the fraction ``i / steps`` of that twist, so one object gives small (tremor-sized) to full motions.

@@ -132,3 +132,23 @@ def test_reduction_interval_resamples_whole_videos():
     assert np.isnan(reduction_interval(est[:30], direct[:30], groups[:30], 500, seed=0)).all()   # one video
     with pytest.raises(ValueError, match="one length"):
         reduction_interval(est, direct[:-1], groups, 10, seed=0)
+
+
+def test_the_full_method_alone_is_no_ablation(tmp_path):
+    """The tiny preset evaluates only ours on the ablation tasks: no Table 2 row, summary key or plot of one."""
+    from motionfield.evaluation.config import ReportConfig
+    from motionfield.evaluation.report import collect, plot_ablation, render_markdown, summary_json
+
+    rc = ReportConfig()
+    for task in rc.ablation_tasks:
+        s = summarise([_episode(1, True), _episode(2, False)], task, "ours", MethodConfig(label="Ours"), fps=15.0)
+        save_json(tmp_path / task / "ours.json", s)
+    ev = collect(tmp_path, rc)
+    assert "ablation" not in summary_json(ev, rc) and plot_ablation(ev, rc) is None
+    md = render_markdown(ev, rc, None, "tiny", {})
+    assert "_No ablation ran" in md and "| Ours | **50%**" not in md
+    s = summarise([_episode(3, False)], "insert", "gaussian", MethodConfig(label="Gaussian"), fps=15.0)
+    save_json(tmp_path / "insert" / "gaussian.json", s)
+    ev = collect(tmp_path, rc)
+    assert set(summary_json(ev, rc)["ablation"]) == {"gaussian", "ours"}
+    assert "| Ours | **50%**" in render_markdown(ev, rc, None, "tiny", {})

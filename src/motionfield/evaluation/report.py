@@ -103,11 +103,18 @@ def summary_json(ev: Evaluations, rc: ReportConfig) -> dict[str, Any]:
             out.setdefault(t, {})[m] = entry
     means = {m: p for m in ev.methods if (p := pooled(ev, m, ev.tasks)) is not None}
     out["mean"] = {m: {"success_rate": p["success_rate"], "tasks": p["tasks"]} for m, p in means.items()}
-    abl = {m: p for m in rc.ablation_methods if (p := pooled(ev, m, rc.ablation_tasks)) is not None}
+    abl = ablation_rows(ev, rc)
     if abl:
         out["ablation"] = {m: {"success_rate": p["pooled_success_rate"], "ci95_low": p["ci95_low"],
-                               "ci95_high": p["ci95_high"], "episodes": p["episodes"]} for m, p in abl.items()}
+                               "ci95_high": p["ci95_high"], "episodes": p["episodes"]} for m, p in abl}
     return out
+
+
+def ablation_rows(ev: Evaluations, rc: ReportConfig) -> list[tuple[str, dict[str, Any]]]:
+    """(method, pooled over ``rc.ablation_tasks``) for each ablation method evaluated there; empty unless one of
+    the ablations ran (the full method alone, the list's last, e.g. the tiny preset's ``ours``, is no ablation)."""
+    rows = [(m, p) for m in rc.ablation_methods if (p := pooled(ev, m, rc.ablation_tasks)) is not None]
+    return rows if any(m != rc.ablation_methods[-1] for m, _ in rows) else []
 
 
 # ------------------------------------------------------------------------------------------------ markdown
@@ -146,13 +153,8 @@ def success_table(ev: Evaluations, methods: list[str]) -> list[str]:
 
 
 def ablation_table(ev: Evaluations, rc: ReportConfig) -> list[str]:
-    rows = []
-    for m in rc.ablation_methods:
-        p = pooled(ev, m, rc.ablation_tasks)
-        if p is None:
-            continue
-        rows.append([ev.labels.get(m, m), f"**{_pct(p['pooled_success_rate'])}** [{_pct(p['ci95_low'])}, "
-                     f"{_pct(p['ci95_high'])}] ({p['episodes']} episodes)"])
+    rows = [[ev.labels.get(m, m), f"**{_pct(p['pooled_success_rate'])}** [{_pct(p['ci95_low'])}, "
+             f"{_pct(p['ci95_high'])}] ({p['episodes']} episodes)"] for m, p in ablation_rows(ev, rc)]
     return _table(["setting", "success"], rows) if rows else []
 
 
@@ -287,7 +289,7 @@ def plot_ablation(ev: Evaluations, rc: ReportConfig):
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    rows = [(m, p) for m in rc.ablation_methods if (p := pooled(ev, m, rc.ablation_tasks)) is not None]
+    rows = ablation_rows(ev, rc)
     if not rows:
         return None
     fig, ax = plt.subplots(figsize=(4.5, 0.5 + 0.45 * len(rows)))
@@ -337,7 +339,8 @@ def render_markdown(ev: Evaluations, rc: ReportConfig, est: dict[str, Any] | Non
         lines += ["", f"![success by task]({plots['success']})"]
     abl = ablation_table(ev, rc)
     lines += ["", f"## Policy ablation on the fine-grained tasks ({', '.join(rc.ablation_tasks)}; paper Table 2)", ""]
-    lines += abl or ["_No ablation evaluations found._"]
+    lines += abl or ["_No ablation ran (the `ablations` and `paper` presets run them: `dvc exp run -S "
+                     "experiment=ablations`)._"]
     if "ablation" in plots:
         lines += ["", f"![ablation]({plots['ablation']})"]
     lines += ["", "## Path following and control rate", ""]

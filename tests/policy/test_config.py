@@ -25,7 +25,7 @@ def _as_dict(p, drop=()):
 
 
 def test_variant_overrides_apply_and_name_the_folder():
-    p = PolicyConfig(variant="no_masked_noise", task="push")
+    p = PolicyConfig(variant="no_masked_noise", task="push", head="diffusion")
     e = p.effective()
     assert p.diffusion.masked_noise and not e.diffusion.masked_noise
     assert e.variant == "no_masked_noise"
@@ -99,7 +99,7 @@ def test_small_preset_keeps_the_tilt_on_track_only_in_its_own_unit():
 
 def test_full_variant_is_identity():
     p = PolicyConfig()
-    assert p.effective() is p and p.model_name == "diffusion-full"
+    assert p.effective() is p and p.model_name == "gaussian-full"
 
 
 def test_dvc_matrix_matches_the_config():

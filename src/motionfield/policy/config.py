@@ -407,7 +407,7 @@ class PolicyConfig:
 
     task: str = "rotate"
     labeler: str = "estimator"
-    head: str = "diffusion"
+    head: str = "gaussian"
     variant: str = FULL_VARIANT
     variants: dict[str, list[str]] = field(default_factory=lambda: {
         "no_masked_noise": ["diffusion.masked_noise=false"],

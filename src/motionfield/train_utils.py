@@ -174,7 +174,6 @@ def load_checkpoint(path: str | os.PathLike, fmt: str, version: int, map_locatio
     """A checkpoint dict written by :func:`save_checkpoint`, checked to carry ``format == fmt`` and
     ``format_version == version``; raises FileNotFoundError / ``error`` (a CheckpointFileError) naming the file."""
     path = Path(path)
-    article = "an" if what[:1] in "aeiou" else "a"
     if not path.is_file():
         raise FileNotFoundError(f"{path}: no such {what}")
     try:
@@ -184,6 +183,7 @@ def load_checkpoint(path: str | os.PathLike, fmt: str, version: int, map_locatio
         raise error(f"{path}: not a readable {what} ({type(err).__name__}: {first})") from None
     if not isinstance(ckpt, dict) or ckpt.get("format") != fmt:
         kind = ckpt.get("format") if isinstance(ckpt, dict) else type(ckpt).__name__
+        article = "an" if what[:1] in "aeiou" else "a"
         raise error(f"{path}: not {article} {what} (format {kind!r}, expected {fmt!r})")
     if ckpt.get("format_version") != version:
         raise error(f"{path}: {what} format_version {ckpt.get('format_version')!r}, this code reads {version}")

@@ -658,6 +658,11 @@ label:
       rigid_fallback_min_tracks: 10
       rigid_fallback_iters: 256
       rigid_fallback_threshold_m: 0.005
+      align: depth
+      align_points: raw
+      align_sigma_px: 0.6
+      align_sigma_z_m: 0.0005
+      align_iters: 10
       device: auto
       batch_size: 32
   overlay:
@@ -751,6 +756,11 @@ eval_estimator:
     rigid_fallback_min_tracks: 10
     rigid_fallback_iters: 256
     rigid_fallback_threshold_m: 0.005
+    align: depth
+    align_points: raw
+    align_sigma_px: 0.6
+    align_sigma_z_m: 0.0005
+    align_iters: 10
     device: auto
     batch_size: 32
   direct:

@@ -85,6 +85,11 @@ estimator:
   rigid_fallback_min_tracks: 10  # fewer -> no motion
   rigid_fallback_iters: 256
   rigid_fallback_threshold_m: 0.005
+  align: depth                  # refine the field's rigid part on frame t2's depth + the track ends (none = off)
+  align_points: raw             # the depth term's points: raw depth (the network's in holes) | network
+  align_sigma_px: 0.6
+  align_sigma_z_m: 0.0005
+  align_iters: 10
   device: auto
   batch_size: 32
 direct:

@@ -291,3 +291,15 @@ def test_labeler_configs_check_the_depth_lookup():
         DirectConfig(depth_lookup="linear")
     with pytest.raises(ConfigError, match="depth_edge_tol_m"):
         EstimatorLabelerConfig(depth_edge_tol_m=0.0)
+
+
+def test_estimator_labeler_checks_its_alignment_settings():
+    from motionfield.label.estimator_labeler import EstimatorLabelerConfig
+
+    c = EstimatorLabelerConfig()
+    assert (c.align, c.align_points) == ("depth", "raw")
+    for bad, match in ((dict(align="icp"), "align"), (dict(align_points="clean"), "align_points"),
+                       (dict(align_sigma_px=0.0), "align_sigma_px"), (dict(align_sigma_z_m=-1.0), "align_sigma_z_m"),
+                       (dict(align_iters=0), "align_iters")):
+        with pytest.raises(ValueError, match=match):
+            EstimatorLabelerConfig(**bad)

@@ -29,7 +29,8 @@ from motionfield.evaluation.estimator_config import EvalEstimatorConfig, FitConf
 from motionfield.evaluation.stats import reduction_interval
 from motionfield.geometry import (conjugate, invert, pixel_grid, project, ransac_kabsch_or_none, rotation_error_fro,
                                   so3_log, unproject)
-from motionfield.label.estimator_labeler import EstimatorLabeler
+from motionfield.geometry.align import align_to_depth
+from motionfield.label.estimator_labeler import EstimatorLabeler, EstimatorLabelerConfig
 from motionfield.label.labelers import (DirectConfig, DirectLabeler, Labeler, MotionFieldLabel, OracleLabeler,
                                        gt_object_motion)
 from motionfield.label.lifting import lift_tracks
@@ -491,6 +492,41 @@ def error_decomposition(labelers: dict[str, Labeler], waving: list[WavingVideo],
         r = row(recs)
         out["same_lookup"][name] = {"direct": r, "translation_mse_reduction": reduction(est_mse[name],
                                                                                         r["translation_mse"])}
+    # the alignment's share: the estimator without it, and the direct method with it (like for like)
+    unaligned = EstimatorLabeler(dataclasses.replace(ecfg, align="none", resolution=labelers["estimator"].size),
+                                 model=model)
+    ad = row(aligned_direct_records(waving, wc, fc, seed, labelers["direct"], ecfg))
+    out["alignment"] = {
+        "estimator_unaligned": row(waving_records(unaligned, waving, wc, fc, seed)[0]),
+        "direct_aligned": ad,
+        "translation_mse_reduction_vs_direct_aligned": reduction(est_mse["tracker"], ad["translation_mse"])}
+    return out
+
+
+def aligned_direct_records(waving: list[WavingVideo], wc: WavingEvalConfig, fc: FitConfig, seed: int,
+                           direct: DirectLabeler, ecfg: EstimatorLabelerConfig) -> list[dict[str, Any]]:
+    """The direct method with the estimator labeler's alignment (``geometry.align.align_to_depth``, its settings):
+    the direct field's RANSAC + Kabsch fit refined against frame t2's raw depth at every mask pixel with a depth
+    and against the direct method's kept tracks. The classical half of the estimator labeler's pipeline, for a
+    like-for-like reference (per pair records)."""
+    out = []
+    for wv in waving:
+        v = wv.video
+        labels = label_pairs(direct, v, [(p.t, p.t2, p.mask, p.tracks) for p in wv.pairs], wc.object)
+        for p, lab in zip(wv.pairs, labels):
+            T = fit_motion(lab, v.K, fc, seed)
+            tr = p.tracks
+            td, P0, _ = lift_tracks(tr.points0, tr.points1, tr.valid, v.depth[p.t], v.depth[p.t2], v.K,
+                                    direct.cfg.max_abs_dz, lookup=direct.cfg.depth_lookup,
+                                    edge_tol_m=direct.cfg.depth_edge_tol_m)
+            keep = td.keep & p.mask[td.v0, td.u0]
+            vs, us = np.nonzero(p.mask & (v.depth[p.t] > 0))
+            if T is not None:
+                X = unproject(np.stack([us, vs], 1).astype(np.float64), v.depth[p.t][vs, us].astype(np.float64), v.K)
+                T = align_to_depth(X, v.depth[p.t2], v.K, T, P0[keep], np.asarray(tr.points1, np.float64)[keep],
+                                   sigma_px=ecfg.align_sigma_px, sigma_z_m=ecfg.align_sigma_z_m,
+                                   iters=ecfg.align_iters, edge_tol_m=ecfg.depth_edge_tol_m)
+            out.append(pair_record(v, wv.object_name, p, T, int(keep.sum()), wc))
     return out
 
 

@@ -12,6 +12,12 @@ Per frame pair t -> t2 and object mask of frame t:
 3. ``MotionFieldEstimator.predict`` on the crop;
 4. the crop's outputs are sampled back at every full-resolution mask pixel (bilinear over the crop's mask
    pixels only, nearest crop mask pixel where none of the four neighbours is on the mask).
+5. ``align: depth`` (the default): the field's rigid part (its Kabsch fit) is refined so that every mask point,
+   moved, lies on frame t2's raw depth where it projects, and the tracked points project where the tracker ends
+   them (``geometry.align.align_to_depth``); the network's non-rigid residual is kept. The dz of step 2 reads
+   frame t2's depth where the *tracker* ends, which a window tracker pulls short at the outline: the fit of that
+   field under-states fast rotations (waving set, tiny: rotation gain 0.72 -> 0.86, translation MSE 0.469 ->
+   0.162 mm^2). The refinement is skipped where frame t2's depth is too rough or patchy to differentiate.
 
 The field is defined on the whole mask (also where the sensor has holes or no track starts).
 
@@ -33,12 +39,18 @@ from pathlib import Path
 import numpy as np
 
 from motionfield.config import check
-from motionfield.geometry import (crop_resize, crop_resize_K, ransac_kabsch_or_none, sample_on_mask,
+from motionfield.geometry import (crop_resize, crop_resize_K, kabsch, ransac_kabsch_or_none, sample_on_mask,
                                   square_box_around_mask, transform_points, unproject)
+from motionfield.geometry.align import align_to_depth
 from motionfield.label.labelers import LABELERS, Labeler, MotionFieldLabel, _check_pair, check_depth_lookup
 from motionfield.label.lifting import lift_tracks
 from motionfield.label.trackers import Tracks
 from motionfield.video.types import Video
+
+
+#: ``labeler.estimator.align`` / ``align_points`` choices.
+ALIGNS = ("depth", "none")
+ALIGN_POINTS = ("network", "raw")
 
 
 @dataclass
@@ -67,6 +79,13 @@ class EstimatorLabelerConfig:
             ``min_tracks`` at or below it, frames with fewer than ``min_tracks`` tracks get no motion label.
         rigid_fallback_iters: RANSAC hypotheses of the fallback fit.
         rigid_fallback_threshold_m: inlier residual of the fallback fit (metres).
+        align: ``depth`` (the default): refine the field's rigid part against frame t2's depth surface where the
+            motion takes each mask point, and against the tracks' ends (``geometry.align.align_to_depth``), then
+            add the network's non-rigid residual back; ``none``: the network's field as it is (module docstring).
+        align_points: the depth term's points at t: ``network`` (the network's depth on the whole mask) or ``raw``
+            (the sensor's depth where it has one, the network's in its holes).
+        align_sigma_px, align_sigma_z_m, align_iters: the alignment's track-end noise (pixels), depth noise
+            (metres) and Gauss-Newton steps.
         device: torch device of the model (``auto`` = cuda when available).
         batch_size: crops per forward pass in :meth:`EstimatorLabeler.label_many`.
     """
@@ -84,6 +103,11 @@ class EstimatorLabelerConfig:
     rigid_fallback_min_tracks: int = 10
     rigid_fallback_iters: int = 256
     rigid_fallback_threshold_m: float = 0.005
+    align: str = "depth"
+    align_points: str = "raw"
+    align_sigma_px: float = 0.6
+    align_sigma_z_m: float = 0.0005
+    align_iters: int = 10
     device: str = "auto"
     batch_size: int = 32
 
@@ -103,6 +127,12 @@ class EstimatorLabelerConfig:
         check(self.rigid_fallback_iters >= 1, f"{p}.rigid_fallback_iters", self.rigid_fallback_iters, "must be >= 1")
         check(self.rigid_fallback_threshold_m > 0, f"{p}.rigid_fallback_threshold_m", self.rigid_fallback_threshold_m,
               "must be > 0 (metres)")
+        check(self.align in ALIGNS, f"{p}.align", self.align, f"must be one of {', '.join(ALIGNS)}")
+        check(self.align_points in ALIGN_POINTS, f"{p}.align_points", self.align_points,
+              f"must be one of {', '.join(ALIGN_POINTS)}")
+        check(self.align_sigma_px > 0, f"{p}.align_sigma_px", self.align_sigma_px, "must be > 0 (pixels)")
+        check(self.align_sigma_z_m > 0, f"{p}.align_sigma_z_m", self.align_sigma_z_m, "must be > 0 (metres)")
+        check(self.align_iters >= 1, f"{p}.align_iters", self.align_iters, "must be >= 1")
         check(self.device == "auto" or self.device == "cpu" or self.device.startswith("cuda"),
               f"{p}.device", self.device, "must be auto, cpu or cuda[:N]")
         check(self.batch_size >= 1, f"{p}.batch_size", self.batch_size, "must be >= 1")
@@ -217,6 +247,10 @@ class _Prepared:
     stats: dict[str, float]
     K: np.ndarray  # 3,3 intrinsics of the full frame
     rigid: np.ndarray | None  # 4,4 fallback motion (camera frame, t -> t2) when stats rigid_fallback, else None
+    depth_t: np.ndarray  # H,W raw depth of frames t and t2 (for the alignment)
+    depth_t2: np.ndarray
+    track_uv0: np.ndarray  # N,2 int start pixels and N,2 end pixels of the kept tracks (full frame)
+    track_uv1: np.ndarray
 
 
 @LABELERS.register("estimator")
@@ -271,7 +305,8 @@ class EstimatorLabeler(Labeler):
                                           iters=c.rigid_fallback_iters, threshold=c.rigid_fallback_threshold_m, rng=0)
         stats.update(rigid_fallback=float(fallback), no_motion=float(fallback and rigid is None))
         return _Prepared(crop=crop, depth=depth_c, flow=flow, mask=mask_c, valid=valid, mask_full=mask, stats=stats,
-                         K=np.asarray(video.K, np.float64), rigid=rigid)
+                         K=np.asarray(video.K, np.float64), rigid=rigid, depth_t=d0, depth_t2=d1,
+                         track_uv0=np.stack([td.u0, td.v0], 1)[keep], track_uv1=uv0 + duv)
 
     def finish(self, p: _Prepared, f_depth: np.ndarray, f_motion: np.ndarray) -> MotionFieldLabel:
         """Map the crop's outputs back onto the full-frame mask pixels."""
@@ -296,7 +331,31 @@ class EstimatorLabeler(Labeler):
                 vs, us = np.nonzero(valid)
                 X = unproject(np.stack([us, vs], 1).astype(np.float64), out[0, vs, us].astype(np.float64), p.K)
                 out[1:, vs, us] = (transform_points(p.rigid, X) - X).T.astype(np.float32)
+        if self.cfg.align != "none" and valid.any():
+            self.align(p, out, valid)
         return MotionFieldLabel(field=out, valid=valid, depth_valid=depth_valid, stats=dict(p.stats))
+
+    def align(self, p: _Prepared, out: np.ndarray, valid: np.ndarray) -> None:
+        """Replace the rigid part of the field ``out`` (4,H,W, in place, on ``valid``) by its alignment to frame
+        t2's depth and the tracks' ends (``align_to_depth``); the network's non-rigid residual is kept. Unchanged
+        with fewer than 3 field points or 10 residuals."""
+        c = self.cfg
+        vs, us = np.nonzero(valid)
+        if len(vs) < 3:
+            return
+        uv = np.stack([us, vs], 1).astype(np.float64)
+        X = unproject(uv, out[0, vs, us].astype(np.float64), p.K)
+        T0 = kabsch(X, X + out[1:, vs, us].T.astype(np.float64))
+        z = out[0].astype(np.float64)
+        if c.align_points == "raw":
+            z = np.where(p.depth_t > 0, p.depth_t, z)
+        on = valid[p.track_uv0[:, 1], p.track_uv0[:, 0]]
+        t0 = p.track_uv0[on]
+        Pt = unproject(t0.astype(np.float64), z[t0[:, 1], t0[:, 0]], p.K)
+        T = align_to_depth(unproject(uv, z[vs, us], p.K), p.depth_t2, p.K, T0, Pt, p.track_uv1[on],
+                           sigma_px=c.align_sigma_px, sigma_z_m=c.align_sigma_z_m, iters=c.align_iters,
+                           edge_tol_m=c.depth_edge_tol_m)
+        out[1:, vs, us] += (transform_points(T, X) - transform_points(T0, X)).T.astype(np.float32)
 
     def label(self, video: Video, t: int, t2: int, mask_t: np.ndarray, tracks: Tracks | None,
               obj: str | None = None) -> MotionFieldLabel:

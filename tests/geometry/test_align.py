@@ -97,3 +97,10 @@ def test_align_checks_its_inputs():
         align_to_depth(X, d1, K, np.eye(3))
     with pytest.raises(GeometryError, match="track ends"):
         align_to_depth(X, d1, K, np.eye(4), X[:3], np.zeros((2, 2)))
+
+
+def test_a_correction_beyond_the_limit_is_refused():
+    d0, d1, mask, X = scene(T_GT)
+    T0 = make_T(so3_exp(np.radians([1.0, 1.5, -1.0])), np.array([0.001, 0.0015, -0.001])) @ T_GT
+    assert pose_error(align_to_depth(X, d1, K, T0), T_GT, X) < 5e-4  # depth alone: no tracks
+    np.testing.assert_array_equal(align_to_depth(X, d1, K, T0, max_correction_m=1e-3), T0)

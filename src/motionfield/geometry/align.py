@@ -93,7 +93,7 @@ def align_to_depth(points: np.ndarray, depth_t2: np.ndarray, K: np.ndarray, T0: 
                    track_points: np.ndarray | None = None, track_ends: np.ndarray | None = None, *,
                    sigma_px: float = 0.6, sigma_z_m: float = 0.0005, iters: int = 10, cauchy_c: float = 2.4,
                    edge_tol_m: float = 0.01, min_points: int = 10, min_surface_fraction: float = 0.25,
-                   max_roughness_m: float = 0.001) -> np.ndarray:
+                   max_roughness_m: float = 0.001, max_correction_m: float = 0.02) -> np.ndarray:
     """Refine the rigid motion ``T0`` (4,4, camera frame, t -> t2) against frame t2's depth (module docstring).
 
     Args:
@@ -115,10 +115,13 @@ def align_to_depth(points: np.ndarray, depth_t2: np.ndarray, K: np.ndarray, T0: 
         max_roughness_m: when frame t2's depth is rougher than this where the points land (:func:`depth_roughness`),
             its gradients are noise and Gauss-Newton diverges on some pairs: ``T0`` is returned. The simulated
             D435 reads about 0.5 mm on the waving set; 2 mm of white noise (the robustness test) about 2.2 mm.
+        max_correction_m: a result that moves the points by more than this on average, against ``T0``, is a
+            divergence (a thin object whose few smooth cells let it slide), not a correction: ``T0`` is returned
+            (0 = no limit). The corrections the alignment exists for are a few mm: a fast turn a quarter short.
 
     Returns:
         The refined ``4,4``; ``T0`` itself when too few residuals are defined, the depth fails the checks above,
-        or a step is not finite.
+        a step is not finite, or the correction exceeds ``max_correction_m``.
     """
     P = as_float_array("points", points, last_dim=3).reshape(-1, 3)
     T0 = np.asarray(T0, np.float64)
@@ -160,4 +163,7 @@ def align_to_depth(points: np.ndarray, depth_t2: np.ndarray, K: np.ndarray, T0: 
             return T0.copy()
         dR = so3_exp(step[:3])
         R, t = dR @ R, dR @ t + step[3:]
-    return make_T(R, t)
+    T = make_T(R, t)
+    if max_correction_m and np.linalg.norm(P @ (R - T0[:3, :3]).T + (t - T0[:3, 3]), axis=1).mean() > max_correction_m:
+        return T0.copy()
+    return T

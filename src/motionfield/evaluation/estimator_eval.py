@@ -524,8 +524,7 @@ def aligned_direct_records(waving: list[WavingVideo], wc: WavingEvalConfig, fc: 
             if T is not None:
                 X = unproject(np.stack([us, vs], 1).astype(np.float64), v.depth[p.t][vs, us].astype(np.float64), v.K)
                 T = align_to_depth(X, v.depth[p.t2], v.K, T, P0[keep], np.asarray(tr.points1, np.float64)[keep],
-                                   sigma_px=ecfg.align_sigma_px, sigma_z_m=ecfg.align_sigma_z_m,
-                                   iters=ecfg.align_iters, edge_tol_m=ecfg.depth_edge_tol_m)
+                                   **ecfg.align_options())
             out.append(pair_record(v, wv.object_name, p, T, int(keep.sum()), wc))
     return out
 

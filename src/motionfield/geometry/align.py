@@ -7,8 +7,8 @@ surface, and the fit under-states fast rotations by about a quarter (waving set:
 that
 
 - each surface point ``P`` (frame t, camera frame), moved by the motion, lies on frame t2's depth where it
-  *projects*: ``r_z = Z(T P) - D_t2(pi(T P))`` (point to surface along the ray; the depth is read edge-aware
-  bilinear and differentiated), and
+  *projects*: ``r_z = Z(T P) - D_t2(pi(T P))`` (point to surface along the ray; the depth is read bilinear
+  and differentiated, only on cells free of holes and depth edges: :func:`depth_with_gradient`), and
 - each tracked point projects where the tracker says it ends: ``r_uv = pi(T P_track) - uv_end`` (pixels).
 
 Both residuals are scaled by their noise (``sigma_z_m``, ``sigma_px``) and weighted by IRLS Cauchy factors, so

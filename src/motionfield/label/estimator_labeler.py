@@ -17,7 +17,8 @@ Per frame pair t -> t2 and object mask of frame t:
    them (``geometry.align.align_to_depth``); the network's non-rigid residual is kept. The dz of step 2 reads
    frame t2's depth where the *tracker* ends, which a window tracker pulls short at the outline: the fit of that
    field under-states fast rotations (waving set, tiny: rotation gain 0.72 -> 0.86, translation MSE 0.469 ->
-   0.162 mm^2). The refinement is skipped where frame t2's depth is too rough or patchy to differentiate.
+   0.162 mm^2). The refinement is skipped where frame t2's depth is too rough or patchy to differentiate, and
+   refused when it would move the points more than 2 cm on average (a divergence on thin objects).
 
 The field is defined on the whole mask (also where the sensor has holes or no track starts).
 
@@ -110,6 +111,12 @@ class EstimatorLabelerConfig:
     align_iters: int = 10
     device: str = "auto"
     batch_size: int = 32
+
+    def align_options(self) -> dict[str, float]:
+        """Keyword arguments of ``geometry.align.align_to_depth`` from these settings (shared with the
+        evaluation's like-for-like direct + alignment)."""
+        return {"sigma_px": self.align_sigma_px, "sigma_z_m": self.align_sigma_z_m, "iters": self.align_iters,
+                "edge_tol_m": self.depth_edge_tol_m}
 
     def __post_init__(self) -> None:
         p = "labeler.estimator"
@@ -353,8 +360,7 @@ class EstimatorLabeler(Labeler):
         t0 = p.track_uv0[on]
         Pt = unproject(t0.astype(np.float64), z[t0[:, 1], t0[:, 0]], p.K)
         T = align_to_depth(unproject(uv, z[vs, us], p.K), p.depth_t2, p.K, T0, Pt, p.track_uv1[on],
-                           sigma_px=c.align_sigma_px, sigma_z_m=c.align_sigma_z_m, iters=c.align_iters,
-                           edge_tol_m=c.depth_edge_tol_m)
+                           **c.align_options())
         out[1:, vs, us] += (transform_points(T, X) - transform_points(T0, X)).T.astype(np.float32)
 
     def label(self, video: Video, t: int, t2: int, mask_t: np.ndarray, tracks: Tracks | None,
